@@ -1,0 +1,16 @@
+"""The ``wheelpoly`` command line.
+
+Sub-commands live in one module per concern and register themselves on the Typer apps
+defined in :mod:`app.cli._root`; heavy imports (numba, FastAPI) happen inside the commands
+so that ``wheelpoly --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+from app.cli import analyze, check, service, sim  # noqa: F401  (registers the commands)
+from app.cli._root import cli
+
+
+def main() -> None:
+    """Entry point of the ``wheelpoly`` console script."""
+    cli()

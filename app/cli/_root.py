@@ -1,0 +1,30 @@
+"""Typer applications shared by the command modules."""
+
+from __future__ import annotations
+
+import sys
+from typing import NoReturn
+
+import typer
+
+cli = typer.Typer(
+    name="wheelpoly",
+    help="Condition monitoring and forecasting of railway wheel polygonization.",
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    add_completion=False,
+)
+analyze_app = typer.Typer(help="Analyse a wheel roughness profile or an axle-box recording.")
+check_app = typer.Typer(help="Check values against standards (EN 15313).")
+db_app = typer.Typer(help="Database maintenance (migrations).")
+keys_app = typer.Typer(help="API key management.")
+cli.add_typer(analyze_app, name="analyze")
+cli.add_typer(check_app, name="check")
+cli.add_typer(db_app, name="db")
+cli.add_typer(keys_app, name="keys")
+
+
+def fail(message: str, code: int = 2) -> NoReturn:
+    """Print a one-line error message to stderr and exit with *code* (never 0)."""
+    print(f"wheelpoly: error: {message}", file=sys.stderr)
+    raise typer.Exit(code)

@@ -1,0 +1,3 @@
+"""CLI commands: analyze (see app.cli)."""
+
+from __future__ import annotations

@@ -1,0 +1,3 @@
+"""CLI commands: sim (see app.cli)."""
+
+from __future__ import annotations
