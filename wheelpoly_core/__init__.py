@@ -6,7 +6,7 @@ small dataclasses back.  Units are SI unless a suffix says otherwise (``_mm``, `
 
 Modules (each one physical concern; call them as ``module.function``):
 
-- :mod:`wheelpoly_core.formats`    parsing/writing of device exports, CSV, JSON, Parquet (bytes in/out)
+- :mod:`wheelpoly_core.formats`    device exports, CSV, JSON, Parquet (bytes in/out)
 - :mod:`wheelpoly_core.profiles`   roughness profiles: validation, resampling, closure, spikes
 - :mod:`wheelpoly_core.spectra`    order spectra (dB re 1 µm), one-third-octave wavelength bands
 - :mod:`wheelpoly_core.defects`    flats and out-of-roundness measures

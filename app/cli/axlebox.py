@@ -1,0 +1,3 @@
+"""CLI command: wheelpoly analyze axlebox (see app.cli)."""
+
+from __future__ import annotations
