@@ -1,0 +1,481 @@
+"""Flexible wheelset: 1-D finite-element model and its free-free vertical bending modes.
+
+The axle is a line of two-node Timoshenko beam elements along the lateral axis ``y``
+(centre of the wheelset at ``y = 0``; ``y < 0`` is the **left** side, ``y > 0`` the
+**right** side), bending in the vertical plane (deflection ``w`` positive downwards, as z in
+``physics.md``; nodal rotation ``θ = dw/dy``).  Wheels and brake discs are rigid bodies
+lumped at their seats: a mass on the deflection DOF and a diametral moment of inertia on the
+rotation DOF.  The free-free generalised eigenproblem ``K φ = ω² M φ`` is solved with
+:func:`scipy.linalg.eigh`; its two zero-frequency solutions are the rigid bounce and roll of
+the wheelset and the remaining ones the bending modes, mass-normalised (``φᵀ M φ = 1``).
+
+For the vehicle model the deflection of the wheelset at a station ``y`` is
+
+    w(y, t) = z_ws(t) + y·φ_ws(t) + Σ_n Φ_n(y) η_n(t),     η_n'' + 2ζ ω_n η_n' + ω_n² η_n = Σ F·Φ_n
+
+with the rigid bounce ``z_ws`` and roll ``φ_ws`` of the vehicle model and the modal
+coordinates ``η_n`` of the modes returned here (they are M-orthogonal to the rigid modes, so
+the three sets decouple in the mass matrix when the rigid mass and roll inertia equal
+:attr:`WheelsetModes.total_mass` and :attr:`WheelsetModes.roll_inertia`).  Gyroscopic
+coupling of the rotating wheelset and the flexibility of the wheel webs are not modelled
+(rigid wheels, no spin): the 1-D model is valid for the axle bending modes, which dominate
+below ~ 500 Hz; above that the wheel's own modes (not in a 1-D model) take over.
+
+References
+----------
+.. [1] Friedman, Z., Kosmatka, J. B. (1993). An improved two-node Timoshenko beam finite
+   element. Computers & Structures 47(3), 473-481 (element matrices used here).
+.. [2] Cowper, G. R. (1966). The shear coefficient in Timoshenko's beam theory. J. Appl.
+   Mech. 33, 335-340 (shear coefficient of a hollow circular section).
+.. [3] EN 13104:2009+A2, Railway applications - Wheelsets and bogies - Powered axles /
+   EN 13103 non-powered axles: design method (axle geometry: journals, wheel seats, body).
+.. [4] Zhong, S., Xiong, J., Xiao, X., Wen, Z., Jin, X. (2014). Effect of the first two
+   wheelset bending modes on wheel-rail contact behavior. J. Zhejiang Univ.-Sci. A 15(12),
+   984-1001 (first two bending modes of a high-speed wheelset in vehicle-track dynamics).
+.. [5] Liu, P., Liu, H., Wu, Q. (2021). Estimation of wheelset natural vibration
+   characteristics based on transfer matrix method with various elastic beam models. Shock
+   and Vibration 2021, 9973421 (multi-diameter axle as Timoshenko beam with rigid wheels).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg
+
+from wheelpoly_core.errors import InvalidParameter
+
+__all__ = [
+    "AxleSection",
+    "Disc",
+    "WheelsetFE",
+    "WheelsetModes",
+    "assemble",
+    "cowper_shear_coefficient",
+    "timoshenko_element",
+    "wheelset_modes",
+]
+
+
+@dataclass(frozen=True)
+class AxleSection:
+    """A uniform hollow circular stretch of the axle on the half-axle ``y ≥ 0`` (mirrored).
+
+    Attributes
+    ----------
+    y_from_m, y_to_m : float
+        Lateral extent [m] measured from the wheelset centre.
+    outer_diameter_m, inner_diameter_m : float
+        Section diameters [m]; ``inner_diameter_m = 0`` for a solid axle.
+    """
+
+    y_from_m: float
+    y_to_m: float
+    outer_diameter_m: float
+    inner_diameter_m: float = 0.0
+
+
+@dataclass(frozen=True)
+class Disc:
+    """A rigid axle-mounted body (brake disc) at ``±y_m`` (mirrored on both sides).
+
+    Attributes
+    ----------
+    y_m : float
+        Lateral position of its seat centre [m] (>= 0; a disc at 0 is placed once).
+    mass_kg : float
+        Mass [kg].
+    diametral_inertia_kgm2 : float
+        Moment of inertia about a diameter (axis along the track, x) [kg m²].
+    """
+
+    y_m: float
+    mass_kg: float
+    diametral_inertia_kgm2: float
+
+
+# Representative hollow high-speed trailer axle (EN 13103/13104 geometry type [3]; diameters of
+# the order used for 920 mm wheel / 2000 mm journal-spacing high-speed wheelsets [4, 5]):
+# axle body 190 mm, wheel and disc seats 200 mm, dust-guard seat 165 mm, journal 130 mm,
+# 60 mm bore through; overall length 2.18 m.  Values are representative, not one drawing.
+_DEFAULT_SECTIONS = (
+    AxleSection(0.00, 0.37, 0.190, 0.060),  # axle body (centre disc sits on it)
+    AxleSection(0.37, 0.43, 0.200, 0.060),  # outer brake-disc seat
+    AxleSection(0.43, 0.66, 0.190, 0.060),  # axle body
+    AxleSection(0.66, 0.84, 0.200, 0.060),  # wheel seat (hub length 180 mm)
+    AxleSection(0.84, 0.91, 0.165, 0.060),  # dust-guard seat
+    AxleSection(0.91, 1.09, 0.130, 0.060),  # journal (bearing seat)
+)
+# Three axle-mounted brake discs (trailer axle of a high-speed EMU; 640 mm class, ~130 kg
+# each; diametral inertia of an annulus m (R_o² + R_i²)/4 with R_o = 0.32 m, R_i = 0.12 m
+# -> 3.8 kg m²), at the centre and at ±0.40 m.
+_DEFAULT_DISCS = (Disc(0.0, 130.0, 3.8), Disc(0.40, 130.0, 3.8))
+
+
+@dataclass(frozen=True)
+class WheelsetFE:
+    """Geometry and materials of the 1-D finite-element wheelset (defaults: representative
+    high-speed trailer wheelset, 920 mm new wheels, hollow axle, three axle-mounted discs).
+
+    Attributes
+    ----------
+    sections : tuple of AxleSection
+        Axle stretches on the half-axle ``y ≥ 0``, contiguous from 0 to the axle end.
+    contact_y_m : float
+        Lateral distance of each nominal contact point (rolling circle) from the centre [m];
+        0.75 m (rolling circles 1500 mm apart, standard gauge).  The wheel is lumped at its
+        seat, taken at the rolling circle (hub under the tread).
+    axlebox_y_m : float
+        Lateral distance of each axle-box (journal) centre [m] (journal spacing 2000 mm).
+    wheel_mass_kg : float
+        Mass of one wheel [kg] (920 mm high-speed wheel, ~350 kg).
+    wheel_diametral_inertia_kgm2 : float
+        Moment of inertia of one wheel about a diameter [kg m²]; about half its polar inertia
+        (~44 kg m² for a 920 mm wheel with most of its mass in the rim at r ≈ 0.41 m).
+    discs : tuple of Disc
+        Axle-mounted brake discs (mirrored).
+    axlebox_mass_kg : float
+        Non-rotating mass lumped at each journal centre [kg] (0: the vehicle model carries
+        the axle boxes; set it to include them in the wheelset modes).
+    youngs_modulus_pa, poisson_ratio, density_kg_m3 : float
+        Axle steel (EA4T): 2.06e11 Pa, 0.3, 7850 kg/m³.
+    modal_damping_ratio : float
+        Viscous damping ratio assigned to every bending mode (not computed by the FE model;
+        1 % is a typical value for a steel wheelset, which has little structural damping).
+    element_length_m : float
+        Target element length [m]; stations of sections, seats and boxes are always nodes.
+    """
+
+    sections: tuple[AxleSection, ...] = _DEFAULT_SECTIONS
+    contact_y_m: float = 0.75
+    axlebox_y_m: float = 1.0
+    wheel_mass_kg: float = 350.0
+    wheel_diametral_inertia_kgm2: float = 22.0
+    discs: tuple[Disc, ...] = _DEFAULT_DISCS
+    axlebox_mass_kg: float = 0.0
+    youngs_modulus_pa: float = 2.06e11
+    poisson_ratio: float = 0.3
+    density_kg_m3: float = 7850.0
+    modal_damping_ratio: float = 0.01
+    element_length_m: float = 0.03
+
+    def __post_init__(self) -> None:
+        # JSON round trips give lists of dicts: normalise them to the dataclasses.
+        secs = tuple(s if isinstance(s, AxleSection) else AxleSection(**s) for s in self.sections)
+        discs = tuple(d if isinstance(d, Disc) else Disc(**d) for d in self.discs)
+        object.__setattr__(self, "sections", secs)
+        object.__setattr__(self, "discs", discs)
+        _validate(self)
+
+    @property
+    def half_length_m(self) -> float:
+        """Half the overall axle length [m]."""
+        return self.sections[-1].y_to_m
+
+    @property
+    def shear_modulus_pa(self) -> float:
+        """G = E / (2 (1 + ν)) [Pa]."""
+        return self.youngs_modulus_pa / (2.0 * (1.0 + self.poisson_ratio))
+
+    def to_dict(self) -> dict:
+        """JSON-ready plain types."""
+        return dataclasses.asdict(self)
+
+
+def _validate(p: WheelsetFE) -> None:
+    if not p.sections:
+        raise InvalidParameter("at least one axle section is needed", field="sections")
+    y = 0.0
+    for i, s in enumerate(p.sections):
+        if abs(s.y_from_m - y) > 1e-9 or s.y_to_m <= s.y_from_m:
+            raise InvalidParameter(
+                f"section {i} must start where the previous one ends ({y} m) and have "
+                "positive length",
+                field="sections",
+            )
+        if not (0 <= s.inner_diameter_m < s.outer_diameter_m):
+            raise InvalidParameter(
+                f"section {i}: need 0 <= inner diameter < outer diameter", field="sections"
+            )
+        y = s.y_to_m
+    half = p.sections[-1].y_to_m
+    for name in ("contact_y_m", "axlebox_y_m"):
+        v = getattr(p, name)
+        if not (0 < v <= half):
+            raise InvalidParameter(f"must lie in (0, {half}] m, got {v}", field=name)
+    for d in p.discs:
+        if not (0 <= d.y_m <= half) or d.mass_kg < 0 or d.diametral_inertia_kgm2 < 0:
+            raise InvalidParameter(
+                "disc position must lie on the axle, mass and inertia >= 0", field="discs"
+            )
+    for name in (
+        "wheel_mass_kg",
+        "wheel_diametral_inertia_kgm2",
+        "axlebox_mass_kg",
+        "modal_damping_ratio",
+    ):
+        if getattr(p, name) < 0:
+            raise InvalidParameter("must be >= 0", field=name)
+    for name in ("youngs_modulus_pa", "density_kg_m3", "element_length_m"):
+        if not getattr(p, name) > 0:
+            raise InvalidParameter("must be > 0", field=name)
+    if not (-1.0 < p.poisson_ratio < 0.5):
+        raise InvalidParameter("must lie in (-1, 0.5)", field="poisson_ratio")
+
+
+@dataclass(frozen=True)
+class WheelsetModes:
+    """Free-free vertical bending modes of a wheelset (rigid bounce and roll excluded).
+
+    Mode shapes are mass-normalised: ``Φᵀ M Φ = I``, so their values have units
+    [1/sqrt(kg)] (displacement per unit modal coordinate [m / (m sqrt(kg))]).
+
+    Attributes
+    ----------
+    frequencies_hz : ndarray, shape (n,)
+        Undamped natural frequencies of the bending modes [Hz], ascending.
+    damping_ratio : float
+        Modal viscous damping ratio of every mode [-].
+    shape_contact : ndarray, shape (n, 2)
+        Deflection of each mode at the contact points, columns (left, right) at
+        ``y = (-contact_y_m, +contact_y_m)`` [1/sqrt(kg)].
+    shape_axlebox : ndarray, shape (n, 2)
+        Deflection of each mode at the axle-box (journal) centres, columns (left, right)
+        at ``y = (-axlebox_y_m, +axlebox_y_m)`` [1/sqrt(kg)].
+    contact_y_m, axlebox_y_m : float
+        The stations [m] (positive; left is at the negative value).
+    total_mass : float
+        Mass of the FE wheelset [kg] (axle + wheels + discs + lumped boxes).
+    roll_inertia : float
+        Moment of inertia about the longitudinal axis through the centre, from the FE
+        mass matrix, consistent with the bending modes [kg m²].
+    node_y_m : ndarray, shape (n_nodes,)
+        Node stations [m].
+    shapes : ndarray, shape (n, n_nodes)
+        Nodal deflections of each mode [1/sqrt(kg)] (for plots).
+    """
+
+    frequencies_hz: np.ndarray
+    damping_ratio: float
+    shape_contact: np.ndarray
+    shape_axlebox: np.ndarray
+    contact_y_m: float
+    axlebox_y_m: float
+    total_mass: float
+    roll_inertia: float
+    node_y_m: np.ndarray = field(repr=False)
+    shapes: np.ndarray = field(repr=False)
+
+    @property
+    def n_modes(self) -> int:
+        """Number of bending modes."""
+        return int(self.frequencies_hz.size)
+
+    @property
+    def omega(self) -> np.ndarray:
+        """Natural circular frequencies [rad/s]."""
+        return 2.0 * np.pi * self.frequencies_hz
+
+    def to_dict(self) -> dict:
+        """JSON-ready plain types (nodal shapes omitted)."""
+        return {
+            "frequencies_hz": self.frequencies_hz.tolist(),
+            "damping_ratio": self.damping_ratio,
+            "shape_contact": self.shape_contact.tolist(),
+            "shape_axlebox": self.shape_axlebox.tolist(),
+            "contact_y_m": self.contact_y_m,
+            "axlebox_y_m": self.axlebox_y_m,
+            "total_mass": self.total_mass,
+            "roll_inertia": self.roll_inertia,
+        }
+
+
+def cowper_shear_coefficient(poisson_ratio: float, diameter_ratio: float = 0.0) -> float:
+    """Timoshenko shear coefficient of a hollow circular section (Cowper [2]).
+
+    κ = 6 (1 + ν)(1 + m²)² / ((7 + 6ν)(1 + m²)² + (20 + 12ν) m²),  m = d_inner / d_outer;
+    ``m = 0`` gives the solid-section value 6 (1 + ν)/(7 + 6ν) (0.886 for ν = 0.3).
+    """
+    nu, m2 = poisson_ratio, diameter_ratio**2
+    return 6 * (1 + nu) * (1 + m2) ** 2 / ((7 + 6 * nu) * (1 + m2) ** 2 + (20 + 12 * nu) * m2)
+
+
+def timoshenko_element(
+    length: float, ei: float, kga: float, rho_a: float, rho_i: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Stiffness and consistent mass of a two-node Timoshenko beam element [1].
+
+    DOFs ``[w1, θ1, w2, θ2]`` with ``θ = dw/dy``; Φ = 12 EI / (κGA ℓ²).  Φ → 0 recovers the
+    Euler-Bernoulli Hermite element (with its rotary-inertia mass).
+
+    Parameters
+    ----------
+    length : float
+        Element length ℓ [m].
+    ei, kga : float
+        Bending stiffness EI [N m²] and shear stiffness κGA [N].
+    rho_a, rho_i : float
+        Mass per length ρA [kg/m] and rotary inertia per length ρI [kg m].
+
+    Returns
+    -------
+    k, m : ndarray, shape (4, 4)
+    """
+    L = length
+    ph = 12.0 * ei / (kga * L**2)
+    k = (ei / ((1 + ph) * L**3)) * np.array(
+        [
+            [12, 6 * L, -12, 6 * L],
+            [6 * L, (4 + ph) * L**2, -6 * L, (2 - ph) * L**2],
+            [-12, -6 * L, 12, -6 * L],
+            [6 * L, (2 - ph) * L**2, -6 * L, (4 + ph) * L**2],
+        ]
+    )
+    a = 70 * ph**2 + 147 * ph + 78
+    b = (35 * ph**2 + 77 * ph + 44) * L / 4
+    c = 35 * ph**2 + 63 * ph + 27
+    d = (35 * ph**2 + 63 * ph + 26) * L / 4
+    e = (7 * ph**2 + 14 * ph + 8) * L**2 / 4
+    f = (7 * ph**2 + 14 * ph + 6) * L**2 / 4
+    mt = (rho_a * L / (210 * (1 + ph) ** 2)) * np.array(
+        [[a, b, c, -d], [b, e, d, -f], [c, d, a, -b], [-d, -f, -b, e]]
+    )
+    g = (15 * ph - 3) * L
+    h = (10 * ph**2 + 5 * ph + 4) * L**2
+    j = (5 * ph**2 - 5 * ph - 1) * L**2
+    mr = (rho_i / (30 * (1 + ph) ** 2 * L)) * np.array(
+        [[36, -g, -36, -g], [-g, h, g, j], [-36, g, 36, g], [-g, j, g, h]]
+    )
+    return k, mt + mr
+
+
+def _nodes(p: WheelsetFE) -> np.ndarray:
+    """Node stations over the whole axle: all section ends, seats and boxes, refined."""
+    half = p.half_length_m
+    key = {0.0, half, p.contact_y_m, p.axlebox_y_m}
+    key.update(s.y_to_m for s in p.sections)
+    key.update(d.y_m for d in p.discs)
+    key = np.array(sorted(key))
+    pts = [0.0]
+    for a, b in itertools.pairwise(key):
+        n = max(1, int(np.ceil((b - a) / p.element_length_m - 1e-9)))
+        pts.extend(np.linspace(a, b, n + 1)[1:])
+    pos = np.array(pts)
+    return np.concatenate([-pos[:0:-1], pos])
+
+
+def assemble(p: WheelsetFE) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Global stiffness and mass matrices of the free-free wheelset.
+
+    Returns
+    -------
+    y : ndarray, shape (n_nodes,)
+        Node stations [m].
+    K, M : ndarray, shape (2 n_nodes, 2 n_nodes)
+        DOF order ``[w_0, θ_0, w_1, θ_1, ...]`` [N/m, N, N m; kg, kg m, kg m²].
+    """
+    y = _nodes(p)
+    nn = y.size
+    K = np.zeros((2 * nn, 2 * nn))
+    M = np.zeros((2 * nn, 2 * nn))
+    E, G = p.youngs_modulus_pa, p.shear_modulus_pa
+    rho = p.density_kg_m3
+    for i in range(nn - 1):
+        mid = abs(0.5 * (y[i] + y[i + 1]))
+        sec = next(s for s in p.sections if s.y_from_m - 1e-12 <= mid <= s.y_to_m + 1e-12)
+        do, di = sec.outer_diameter_m, sec.inner_diameter_m
+        area = np.pi / 4 * (do**2 - di**2)
+        inertia = np.pi / 64 * (do**4 - di**4)
+        kappa = cowper_shear_coefficient(p.poisson_ratio, di / do)
+        ke, me = timoshenko_element(
+            y[i + 1] - y[i], E * inertia, kappa * G * area, rho * area, rho * inertia
+        )
+        sl = slice(2 * i, 2 * i + 4)
+        K[sl, sl] += ke
+        M[sl, sl] += me
+
+    def node(at: float) -> int:
+        return int(np.argmin(np.abs(y - at)))
+
+    for side in (-1.0, 1.0):
+        n = node(side * p.contact_y_m)
+        M[2 * n, 2 * n] += p.wheel_mass_kg
+        M[2 * n + 1, 2 * n + 1] += p.wheel_diametral_inertia_kgm2
+        n = node(side * p.axlebox_y_m)
+        M[2 * n, 2 * n] += p.axlebox_mass_kg
+    for d in p.discs:
+        for at in {d.y_m, -d.y_m}:
+            n = node(at)
+            M[2 * n, 2 * n] += d.mass_kg
+            M[2 * n + 1, 2 * n + 1] += d.diametral_inertia_kgm2
+    return y, K, M
+
+
+def wheelset_modes(params: WheelsetFE | None = None, f_max_hz: float = 2500.0) -> WheelsetModes:
+    """Free-free vertical bending modes of the wheelset up to ``f_max_hz``.
+
+    Solves ``K φ = ω² M φ`` (:func:`scipy.linalg.eigh`, generalised symmetric) of the FE
+    model of :func:`assemble`, drops the two rigid-body solutions (bounce, roll), and
+    returns the bending modes with ``f ≤ f_max_hz``, mass-normalised, with a sign chosen so
+    that the deflection at the left contact point is ≥ 0.
+
+    Parameters
+    ----------
+    params : WheelsetFE, optional
+        Geometry and materials (default: :class:`WheelsetFE()`).  An object with an
+        attribute ``fe`` holding a :class:`WheelsetFE` (e.g. a scenario's wheelset) is
+        accepted too.
+    f_max_hz : float
+        Highest bending frequency kept [Hz] (default 2500).
+
+    Returns
+    -------
+    WheelsetModes
+
+    Examples
+    --------
+    >>> modes = wheelset_modes()
+    >>> 60 < modes.frequencies_hz[0] < 120
+    True
+    """
+    if params is None:
+        params = WheelsetFE()
+    elif not isinstance(params, WheelsetFE) and isinstance(getattr(params, "fe", None), WheelsetFE):
+        params = params.fe
+    if not isinstance(params, WheelsetFE):
+        raise InvalidParameter("expected a WheelsetFE", field="params")
+    if not f_max_hz > 0:
+        raise InvalidParameter("must be > 0", field="f_max_hz")
+    y, K, M = assemble(params)
+    lam, vec = scipy.linalg.eigh(K, M)
+    lam = np.clip(lam, 0.0, None)
+    freqs = np.sqrt(lam) / (2 * np.pi)
+    # The two lowest are the rigid-body modes (numerically ~0); bending from index 2 on.
+    keep = np.arange(2, lam.size)
+    keep = keep[freqs[keep] <= f_max_hz]
+    w = vec[0::2, keep].T  # (n, n_nodes) deflections; eigh gives φᵀ M φ = 1
+    ic = [int(np.argmin(np.abs(y - s * params.contact_y_m))) for s in (-1, 1)]
+    ib = [int(np.argmin(np.abs(y - s * params.axlebox_y_m))) for s in (-1, 1)]
+    sign = np.where(w[:, ic[0]] < 0, -1.0, 1.0)
+    w = w * sign[:, None]
+    mass = float(np.sum(M[0::2, 0::2]))
+    # roll inertia: rigid rotation u = [y, 1] per node
+    u = np.zeros(2 * y.size)
+    u[0::2] = y
+    u[1::2] = 1.0
+    roll = float(u @ M @ u)
+    return WheelsetModes(
+        frequencies_hz=freqs[keep],
+        damping_ratio=params.modal_damping_ratio,
+        shape_contact=w[:, ic],
+        shape_axlebox=w[:, ib],
+        contact_y_m=params.contact_y_m,
+        axlebox_y_m=params.axlebox_y_m,
+        total_mass=mass,
+        roll_inertia=roll,
+        node_y_m=y,
+        shapes=w,
+    )
