@@ -1,0 +1,993 @@
+"""Axle-box acceleration: moving RMS, averaged spectra, speed → wheel-order mapping, order tracking.
+
+Conventions (stated once, used throughout):
+
+- :class:`AxleboxRecording` holds the acceleration **in m/s²** (SI) whatever the source unit;
+  the source unit (``"m/s2"`` or ``"g"``, 1 g = 9.80665 m/s²) is kept in ``unit`` and the
+  analysis reports in that unit unless asked for another.
+- The DC part (gravity, sensor offset) is removed per contiguous segment before any RMS or
+  spectrum: the moving RMS is that of the vibration, as in the field study.
+- Speeds are km/h at the interface (``speed_kmh``), m/s inside the equations.
+- The wheel's rotation frequency is f_rot = v / (2πR) [Hz] and the wheel order of a frequency
+  is n = f / f_rot  (``analytics.md``, "Axle-box acceleration").
+
+Public functions: :func:`moving_rms`, :func:`averaged_spectrum`, :func:`order_track`,
+:func:`spectral_peaks`, :func:`detect_clipping`, :func:`estimate_circumference`,
+:func:`analyze_recording`.  Design notes: ``docs/decisions/axlebox.md``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from wheelpoly_core.errors import InvalidParameter, InvalidRecording
+
+STANDARD_GRAVITY = 9.80665
+"""Standard acceleration of gravity g₀ [m/s²] (CGPM 1901), used for the unit ``g``."""
+
+UNITS = {"m/s2": 1.0, "g": STANDARD_GRAVITY}
+"""Acceleration units understood, with their size in m/s²."""
+
+_UNIT_ALIASES = {
+    "m/s2": "m/s2",
+    "m/s^2": "m/s2",
+    "m/s²": "m/s2",
+    "m_s2": "m/s2",
+    "ms-2": "m/s2",
+    "g": "g",
+}
+
+MIN_SAMPLE_RATE_HZ = 100.0
+"""Below this an axle-box recording cannot resolve polygon passing frequencies [Hz]."""
+MAX_SAMPLE_RATE_HZ = 1.0e6
+"""Above this a sample rate is taken as a unit mistake (e.g. µs given as s) [Hz]."""
+GAP_FACTOR = 1.5
+"""A time step longer than GAP_FACTOR / fs is a gap: the record is split into segments."""
+JITTER_TOLERANCE = 0.1
+"""A time step that differs from 1/fs by more than this fraction (and is no gap) is irregular."""
+MIN_TRACKING_SPEED_KMH = 10.0
+"""Order tracking uses only samples at or above this speed (standstill has no wheel angle)."""
+DEFAULT_SPEED_TOLERANCE = 0.02
+"""Constant-speed stretch: (max − min) / mean of the speed within it at most this fraction."""
+DEFAULT_OVERLAP = 0.5
+"""Overlap of successive Hann windows in the averaged spectra (fraction of a window)."""
+DEFAULT_BLOCK_REVS = 16
+"""Revolutions per block of the order-tracked spectrum: order resolution 1/16."""
+MAX_SAMPLES_PER_REV = 1024
+"""Cap on the angular sampling of order tracking (memory); see the decision note."""
+
+
+def normalize_unit(unit: str, *, field_name: str = "unit") -> str:
+    """Return the canonical acceleration unit (``"m/s2"`` or ``"g"``) for *unit*.
+
+    Raises
+    ------
+    InvalidParameter
+        For any other unit.
+    """
+    key = str(unit).strip()
+    canon = _UNIT_ALIASES.get(key) or _UNIT_ALIASES.get(key.lower())
+    if canon is None:
+        raise InvalidParameter(
+            f"unknown acceleration unit {unit!r}; use 'm/s2' or 'g'", field=field_name
+        )
+    return canon
+
+
+# --------------------------------------------------------------------------------------------
+# The recording
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class AxleboxRecording:
+    """An axle-box vertical acceleration recording.
+
+    Parameters
+    ----------
+    acceleration : ndarray, shape (n,)
+        Acceleration [m/s²], always SI (converted from ``unit`` on reading).
+    sample_rate_hz : float
+        Nominal sample rate fs [Hz].
+    speed_kmh : ndarray of shape (n,), float or None
+        Train speed [km/h] at every acceleration sample (a slower channel is interpolated by
+        the reader), a constant, or unknown.
+    metadata : dict
+        Wheel position (``trainset``, ``car``, ``axle``, ``side``), ``recorded_at``,
+        ``mileage_km``, ``full_scale`` (sensor range, in ``unit``) and whatever the file
+        carried, as plain JSON types.
+    unit : str
+        Source unit of the acceleration (``"m/s2"`` or ``"g"``); reports use it by default.
+    time_s : ndarray of shape (n,) or None
+        Sample times [s] when the source gave them (gaps show here); ``None`` means
+        uniformly sampled from t = 0.
+    """
+
+    acceleration: np.ndarray
+    sample_rate_hz: float
+    speed_kmh: np.ndarray | float | None = None
+    metadata: dict = field(default_factory=dict)
+    unit: str = "m/s2"
+    time_s: np.ndarray | None = None
+
+    def __post_init__(self):
+        a = np.asarray(self.acceleration, dtype=np.float64)
+        if a.ndim != 1:
+            raise InvalidRecording("acceleration must be one-dimensional", field="acceleration")
+        if a.size == 0:
+            raise InvalidRecording("no samples", field="acceleration")
+        bad = ~np.isfinite(a)
+        if bad.any():
+            raise InvalidRecording(
+                f"{int(bad.sum())} non-finite sample(s), first at index {int(np.argmax(bad))}",
+                field="acceleration",
+            )
+        object.__setattr__(self, "acceleration", a)
+        fs = float(self.sample_rate_hz)
+        if not (math.isfinite(fs) and MIN_SAMPLE_RATE_HZ <= fs <= MAX_SAMPLE_RATE_HZ):
+            raise InvalidRecording(
+                f"implausible sample rate {self.sample_rate_hz!r} Hz "
+                f"(expected {MIN_SAMPLE_RATE_HZ:g} to {MAX_SAMPLE_RATE_HZ:g} Hz)",
+                field="sample_rate_hz",
+            )
+        object.__setattr__(self, "sample_rate_hz", fs)
+        object.__setattr__(self, "unit", normalize_unit(self.unit))
+        object.__setattr__(self, "metadata", dict(self.metadata or {}))
+        v = self.speed_kmh
+        if v is not None:
+            if np.ndim(v) == 0:
+                v = float(v)
+                if not math.isfinite(v) or v < 0:
+                    raise InvalidRecording(f"speed {v!r} km/h is not valid", field="speed_kmh")
+            else:
+                v = np.asarray(v, dtype=np.float64)
+                if v.shape != a.shape:
+                    raise InvalidRecording(
+                        f"speed channel has {v.size} values for {a.size} samples",
+                        field="speed_kmh",
+                    )
+                if not np.isfinite(v).all() or (v < 0).any():
+                    raise InvalidRecording(
+                        "speed must be finite and non-negative", field="speed_kmh"
+                    )
+            object.__setattr__(self, "speed_kmh", v)
+        if self.time_s is not None:
+            t = np.asarray(self.time_s, dtype=np.float64)
+            if t.shape != a.shape:
+                raise InvalidRecording(f"{t.size} times for {a.size} samples", field="time_s")
+            if not np.isfinite(t).all():
+                raise InvalidRecording("non-finite time", field="time_s")
+            if a.size > 1 and (np.diff(t) <= 0).any():
+                i = int(np.argmax(np.diff(t) <= 0)) + 1
+                raise InvalidRecording(
+                    f"times are not strictly increasing at index {i}", field="time_s"
+                )
+            object.__setattr__(self, "time_s", t)
+
+    @property
+    def n_samples(self) -> int:
+        return int(self.acceleration.size)
+
+    @property
+    def duration_s(self) -> float:
+        """Sampled duration [s]: n / fs (gaps excluded)."""
+        return self.n_samples / self.sample_rate_hz
+
+    def times(self) -> np.ndarray:
+        """Sample times [s] (``time_s`` or k / fs)."""
+        if self.time_s is not None:
+            return self.time_s
+        return np.arange(self.n_samples) / self.sample_rate_hz
+
+    def segments(self) -> list[tuple[int, int]]:
+        """Contiguous pieces ``[(start, stop), ...]`` split at time gaps (> 1.5 / fs)."""
+        if self.time_s is None or self.n_samples < 2:
+            return [(0, self.n_samples)]
+        dt = np.diff(self.time_s) * self.sample_rate_hz
+        cuts = np.flatnonzero(dt > GAP_FACTOR) + 1
+        bounds = [0, *cuts.tolist(), self.n_samples]
+        return [(bounds[i], bounds[i + 1]) for i in range(len(bounds) - 1)]
+
+    def speed_array_kmh(self) -> np.ndarray | None:
+        """Speed [km/h] at every sample, or ``None`` when unknown."""
+        if self.speed_kmh is None:
+            return None
+        if np.ndim(self.speed_kmh) == 0:
+            return np.full(self.n_samples, float(self.speed_kmh))
+        return self.speed_kmh
+
+    def in_unit(self, unit: str | None = None) -> np.ndarray:
+        """The acceleration in *unit* (default: the source unit)."""
+        return self.acceleration / UNITS[normalize_unit(unit or self.unit)]
+
+    def wheel_position(self) -> dict:
+        """``{trainset, car, axle, side}`` from the metadata (missing keys → None)."""
+        return {k: self.metadata.get(k) for k in ("trainset", "car", "axle", "side")}
+
+
+# --------------------------------------------------------------------------------------------
+# Validation helpers
+# --------------------------------------------------------------------------------------------
+
+
+def detect_clipping(x: np.ndarray, *, full_scale: float | None = None, min_run: int = 3):
+    """Find flat tops at full scale (a saturated sensor or amplifier).
+
+    A clipped sample is one with |x| ≥ (1 − 1e-9)·F, where F is the sensor's *full_scale*
+    when known, else max|x|; only runs of at least *min_run* consecutive clipped samples of
+    the same sign count (a continuous signal does not dwell on its extreme value).
+
+    Parameters
+    ----------
+    x : ndarray
+        Samples [any unit].
+    full_scale : float, optional
+        Sensor range [same unit as x].
+    min_run : int
+        Shortest flat top that counts [samples].
+
+    Returns
+    -------
+    (n_clipped, level) : (int, float)
+        Number of samples in qualifying flat tops and the level F.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    if x.size == 0:
+        return 0, 0.0
+    level = float(full_scale) if full_scale else float(np.max(np.abs(x)))
+    if level <= 0:
+        return 0, level
+    thr = level * (1 - 1e-9)
+    n = 0
+    for mask in (x >= thr, x <= -thr):
+        if not mask.any():
+            continue
+        edges = np.diff(np.concatenate(([0], mask.view(np.int8), [0])))
+        starts = np.flatnonzero(edges == 1)
+        stops = np.flatnonzero(edges == -1)
+        runs = stops - starts
+        n += int(runs[runs >= min_run].sum())
+    return n, level
+
+
+# --------------------------------------------------------------------------------------------
+# Moving RMS
+# --------------------------------------------------------------------------------------------
+
+
+def _window_samples(window_s: float, fs: float, name: str = "window_s") -> int:
+    if not (math.isfinite(window_s) and window_s > 0):
+        raise InvalidParameter(f"must be a positive duration, got {window_s!r}", field=name)
+    n = int(round(window_s * fs))
+    if n < 2:
+        raise InvalidParameter(f"{window_s!r} s is less than two samples at {fs:g} Hz", field=name)
+    return n
+
+
+def moving_rms(x: np.ndarray, fs: float, *, window_s: float = 2.0, hop_s: float | None = None):
+    """Moving RMS of a signal in O(n) by cumulative sums.
+
+    .. math:: a_\\mathrm{rms}(k) = \\sqrt{\\frac{1}{N}\\sum_{i=kH}^{kH+N-1} (x_i - \\bar x)^2}
+
+    with N = round(T_w·fs) samples per window and hop H = round(T_h·fs) samples; the mean x̄
+    of the whole input is removed first and the sums are accumulated in float64, so the
+    difference of two cumulative sums does not cancel catastrophically for a signal with a
+    large offset.  Windows are whole: the last partial window is dropped.
+
+    Parameters
+    ----------
+    x : ndarray, shape (n,)
+        Samples [any unit].
+    fs : float
+        Sample rate [Hz].
+    window_s : float
+        Window length T_w [s] (default 2 s, the field study's).
+    hop_s : float, optional
+        Hop T_h between window starts [s]; default T_w / 20.
+
+    Returns
+    -------
+    ndarray
+        Moving RMS of each window [unit of x]; empty when n < N.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    n_win = _window_samples(window_s, fs)
+    hop = _window_samples(hop_s, fs, "hop_s") if hop_s is not None else max(1, n_win // 20)
+    if hop_s is not None and hop_s * fs < 1:
+        hop = 1
+    if x.size < n_win:
+        return np.empty(0)
+    d = x - x.mean()
+    c = np.empty(d.size + 1)
+    c[0] = 0.0
+    np.cumsum(d * d, out=c[1:])
+    starts = np.arange(0, d.size - n_win + 1, hop)
+    ms = (c[starts + n_win] - c[starts]) / n_win
+    np.maximum(ms, 0.0, out=ms)  # rounding can leave −ε where the signal is zero
+    return np.sqrt(ms)
+
+
+@dataclass(frozen=True)
+class MovingRmsSummary:
+    """Summary of the moving-RMS series [unit of the analysis].
+
+    ``p99_85`` is the 99.85 % value of the empirical distribution of the window RMS values
+    (numpy's linear interpolation between order statistics): the "peak RMS" of the field
+    study.
+    """
+
+    window_s: float
+    hop_s: float
+    mean: float
+    max: float
+    p99_85: float
+    n_windows: int
+
+    def to_dict(self) -> dict:
+        return {
+            "window_s": self.window_s,
+            "hop_s": self.hop_s,
+            "mean": self.mean,
+            "max": self.max,
+            "p99_85": self.p99_85,
+            "n_windows": self.n_windows,
+        }
+
+
+def summarize_rms(rms: np.ndarray, *, window_s: float, hop_s: float) -> MovingRmsSummary:
+    """Mean, maximum and 99.85 % value of a moving-RMS series."""
+    rms = np.asarray(rms, dtype=np.float64)
+    if rms.size == 0:
+        raise InvalidRecording(
+            f"record shorter than one {window_s:g} s window", field="acceleration"
+        )
+    return MovingRmsSummary(
+        window_s=float(window_s),
+        hop_s=float(hop_s),
+        mean=float(rms.mean()),
+        max=float(rms.max()),
+        p99_85=float(np.percentile(rms, 99.85)),
+        n_windows=int(rms.size),
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# Spectra
+# --------------------------------------------------------------------------------------------
+
+
+def _hann_spectrum_factor(nperseg: int) -> float:
+    """Σw²/(Σw)² of the periodic Hann window (times fs: its ENBW [Hz])."""
+    from scipy.signal import get_window
+
+    w = get_window("hann", nperseg)
+    return float(np.sum(w * w) / np.sum(w) ** 2)
+
+
+def psd_to_amplitude(psd: np.ndarray, df_hz: float, nperseg: int) -> np.ndarray:
+    """0-peak amplitude of a sine centred on a bin from a Hann-window PSD.
+
+    The power spectrum is S = PSD·ENBW with ENBW = fs·Σw²/(Σw)² [Hz]; a sine of amplitude A
+    centred on a bin has S = A²/2, hence A = √(2·S).  Off-centre the Hann window reads up to
+    1.42 dB low (scalloping).
+    """
+    fs = df_hz * nperseg
+    enbw = fs * _hann_spectrum_factor(nperseg)
+    return np.sqrt(2.0 * np.asarray(psd) * enbw)
+
+
+def averaged_spectrum(
+    x: np.ndarray, fs: float, *, window_s: float = 2.0, overlap: float = DEFAULT_OVERLAP
+):
+    """Averaged (Welch) spectrum: Hann windows of T_w, *overlap*, mean of the periodograms.
+
+    A thin wrapper of :func:`scipy.signal.welch` (``detrend="constant"``, one-sided,
+    ``scaling="density"``) that also gives the amplitude spectrum.
+
+    Returns
+    -------
+    (frequency_hz, psd, amplitude) : ndarrays
+        Frequency [Hz], PSD [unit²/Hz] (integrates to the variance), 0-peak amplitude of a
+        bin-centred sine [unit].
+    """
+    from scipy.signal import welch
+
+    nperseg = _window_samples(window_s, fs)
+    _check_overlap(overlap)
+    x = np.asarray(x, dtype=np.float64)
+    if x.size < nperseg:
+        raise InvalidRecording(
+            f"record shorter than one {window_s:g} s window", field="acceleration"
+        )
+    f, p = welch(
+        x, fs, window="hann", nperseg=nperseg, noverlap=int(round(overlap * nperseg)),
+        detrend="constant", scaling="density",
+    )  # fmt: skip
+    return f, p, psd_to_amplitude(p, f[1] - f[0], nperseg)
+
+
+def _check_overlap(overlap: float) -> None:
+    if not (0 <= overlap < 1):
+        raise InvalidParameter(f"must be in [0, 1), got {overlap!r}", field="overlap")
+
+
+def _spectrogram_windows(x: np.ndarray, fs: float, nperseg: int, noverlap: int):
+    """Per-window PSDs (Hann, constant detrend) as ``scipy.signal.welch`` averages them."""
+    from scipy.signal import spectrogram
+
+    f, t, s = spectrogram(
+        x, fs, window="hann", nperseg=nperseg, noverlap=noverlap, detrend="constant",
+        scaling="density", mode="psd",
+    )  # fmt: skip
+    return f, t, s
+
+
+@dataclass(frozen=True)
+class Peak:
+    """A spectral peak: frequency [Hz] (or None in the order domain), level (0-peak
+    amplitude [unit]), PSD [unit²/Hz or unit²/order], wheel order (None without speed)."""
+
+    frequency_hz: float | None
+    level: float
+    psd: float
+    order: float | None
+
+    def to_dict(self) -> dict:
+        return {
+            "frequency_hz": self.frequency_hz,
+            "level": self.level,
+            "psd": self.psd,
+            "order": self.order,
+        }
+
+
+def spectral_peaks(
+    axis: np.ndarray, psd: np.ndarray, *, n_peaks: int = 10, min_ratio: float = 10.0,
+    skip_below: float = 0.0,
+):  # fmt: skip
+    """Largest local maxima of a PSD, located by parabolic interpolation of log PSD.
+
+    A peak must be a local maximum (:func:`scipy.signal.find_peaks`, at least 3 bins apart,
+    the Hann main lobe being ±2 bins) and exceed *min_ratio* × the median PSD (10 dB over the
+    broadband floor by default).  The position is refined with a parabola through the log
+    PSD of the peak bin and its neighbours (bias < 0.05 bin for a Hann window); the PSD value
+    is that of the peak bin.
+
+    Returns
+    -------
+    list of (position, psd_value, bin_index), strongest first.
+    """
+    from scipy.signal import find_peaks
+
+    psd = np.asarray(psd, dtype=np.float64)
+    floor = float(np.median(psd[psd > 0])) if (psd > 0).any() else 0.0
+    idx, _ = find_peaks(psd, distance=3)
+    idx = idx[(psd[idx] > min_ratio * floor) & (axis[idx] > skip_below)]
+    idx = idx[np.argsort(psd[idx])[::-1][:n_peaks]]
+    step = float(axis[1] - axis[0])
+    out = []
+    for i in idx:
+        pos = float(axis[i])
+        if 0 < i < psd.size - 1 and (psd[i - 1 : i + 2] > 0).all():
+            a, b, c = np.log(psd[i - 1 : i + 2])
+            den = a - 2 * b + c
+            if den < 0:
+                pos += step * 0.5 * (a - c) / den
+        out.append((float(pos), float(psd[i]), int(i)))
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# Order tracking
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class OrderSpectrum:
+    """Order-tracked averaged spectrum.
+
+    ``order`` [cycles per revolution], ``psd`` [unit²/order] (integrates to the variance),
+    ``amplitude`` [unit, 0-peak of a bin-centred order component]; ``block_revs``
+    revolutions per Hann block, ``overlap``, ``samples_per_rev``, ``n_blocks`` averaged,
+    ``circumference_m`` used for the wheel angle.
+    """
+
+    order: np.ndarray
+    psd: np.ndarray
+    amplitude: np.ndarray
+    block_revs: int
+    overlap: float
+    samples_per_rev: int
+    n_blocks: int
+    circumference_m: float
+
+    def at_orders(self, orders) -> np.ndarray:
+        """Amplitude at integer orders (exact bins, as the blocks hold whole revolutions)."""
+        k = np.asarray(orders) * self.block_revs
+        return self.amplitude[np.clip(np.round(k).astype(int), 0, self.amplitude.size - 1)]
+
+
+def wheel_angle_revs(speed_kmh: np.ndarray, fs: float, circumference_m: float) -> np.ndarray:
+    """Wheel angle [revolutions] at every sample: θ = s / C with s = ∫ v dt (trapezoid)."""
+    from scipy.integrate import cumulative_trapezoid
+
+    v = np.asarray(speed_kmh, dtype=np.float64) / 3.6
+    s = cumulative_trapezoid(v, dx=1.0 / fs, initial=0.0)
+    return s / circumference_m
+
+
+def order_track(
+    x: np.ndarray, fs: float, speed_kmh, radius_m: float, *,
+    block_revs: int = DEFAULT_BLOCK_REVS, overlap: float = DEFAULT_OVERLAP,
+    samples_per_rev: int | None = None, circumference_m: float | None = None,
+) -> OrderSpectrum:  # fmt: skip
+    """Order spectrum of a recording at varying speed (computed order tracking).
+
+    1. distance s(t) = ∫ v dt (trapezoid rule on the speed channel), wheel angle
+       θ(t) = s / C revolutions with C = 2πR (or a measured *circumference_m*);
+    2. resample x to M equally spaced angles per revolution by linear interpolation, with
+       M = the power of two ≥ fs / f_rot,min (never fewer samples per revolution than in
+       time, so no anti-alias filter is needed), capped at 1024;
+    3. Welch average over blocks of *block_revs* whole revolutions (Hann, *overlap*) with the
+       angular sample rate M [samples/rev]: the frequency axis is the wheel order directly,
+       resolution 1 / block_revs.
+
+    Only samples at ≥ 10 km/h are used (standstill defines no angle).
+
+    Parameters
+    ----------
+    x : ndarray
+        Samples [unit].
+    fs : float
+        Sample rate [Hz].
+    speed_kmh : ndarray or float
+        Speed at every sample [km/h].
+    radius_m : float
+        Wheel rolling radius R [m].
+
+    Returns
+    -------
+    OrderSpectrum
+    """
+    from scipy.signal import welch
+
+    if not (math.isfinite(radius_m) and 0.1 <= radius_m <= 1.0):
+        raise InvalidParameter(f"wheel radius {radius_m!r} m outside 0.1–1 m", field="radius_m")
+    if int(block_revs) < 1:
+        raise InvalidParameter("must be at least 1", field="block_revs")
+    _check_overlap(overlap)
+    x = np.asarray(x, dtype=np.float64)
+    v = np.broadcast_to(np.asarray(speed_kmh, dtype=np.float64), x.shape)
+    circ = float(circumference_m) if circumference_m else 2 * math.pi * radius_m
+    moving = v >= MIN_TRACKING_SPEED_KMH
+    if not moving.any():
+        raise InvalidRecording(
+            f"speed below {MIN_TRACKING_SPEED_KMH:g} km/h throughout", field="speed_kmh"
+        )
+    if samples_per_rev is None:
+        samples_per_rev = _samples_per_rev(v, fs, circ)
+    m = int(samples_per_rev)
+    nperseg = m * int(block_revs)
+    pieces = []
+    edges = np.diff(np.concatenate(([0], moving.view(np.int8), [0])))
+    for a, b in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True):
+        theta = wheel_angle_revs(v[a:b], fs, circ)
+        if theta[-1] * m < nperseg:
+            continue
+        grid = np.arange(int(theta[-1] * m) + 1) / m
+        pieces.append(np.interp(grid, theta, x[a:b] - x[a:b].mean()))
+    if not pieces:
+        raise InvalidRecording(
+            f"fewer than {block_revs} wheel revolutions at speed for order tracking",
+            field="speed_kmh",
+        )
+    noverlap = int(round(overlap * nperseg))
+    total = None
+    n_blocks = 0
+    for y in pieces:
+        k = 1 + (y.size - nperseg) // (nperseg - noverlap)
+        order, p = welch(
+            y, m, window="hann", nperseg=nperseg, noverlap=noverlap, detrend="constant",
+            scaling="density",
+        )  # fmt: skip
+        total = p * k if total is None else total + p * k
+        n_blocks += k
+    psd = total / n_blocks
+    return OrderSpectrum(
+        order=order,
+        psd=psd,
+        amplitude=psd_to_amplitude(psd, order[1] - order[0], nperseg),
+        block_revs=int(block_revs),
+        overlap=float(overlap),
+        samples_per_rev=m,
+        n_blocks=int(n_blocks),
+        circumference_m=circ,
+    )
+
+
+def estimate_circumference(
+    x: np.ndarray, fs: float, speed_kmh, radius_m: float, *, search: float = 0.05,
+    bins: int = 256,
+) -> float:  # fmt: skip
+    """Estimate the true rolling circumference by maximising the synchronous average.
+
+    For a trial circumference C every sample gets the angle bin ⌊bins·frac(s/C)⌋; the
+    synchronous average (the mean of x per bin over all revolutions) keeps what repeats once
+    per revolution and averages the rest away, so its variance is largest at the true C.
+    The search runs over C₀(1 ± *search*), C₀ = 2πR, first on a few revolutions (a broad
+    maximum), then on ever more revolutions around the best value (coarse to fine).  It
+    needs a signal that is periodic with the wheel (a polygon with several orders, or
+    eccentricity); a single pure order is periodic with C·k/n too and stays ambiguous.
+
+    Returns
+    -------
+    float
+        Circumference [m].
+    """
+    from scipy.integrate import cumulative_trapezoid
+
+    x = np.asarray(x, dtype=np.float64)
+    x = x - x.mean()
+    v = np.broadcast_to(np.asarray(speed_kmh, dtype=np.float64), x.shape) / 3.6
+    s = cumulative_trapezoid(v, dx=1.0 / fs, initial=0.0)
+    c0 = 2 * math.pi * radius_m
+    revs_total = s[-1] / c0
+    if revs_total < 4:
+        raise InvalidRecording("too few revolutions to estimate the circumference",
+                               field="speed_kmh")  # fmt: skip
+
+    def score(c, n):
+        k = np.floor((s[:n] / c % 1.0) * bins).astype(np.intp)
+        cnt = np.bincount(k, minlength=bins)
+        sa = np.bincount(k, weights=x[:n], minlength=bins) / np.maximum(cnt, 1)
+        return float(np.mean(sa * sa))
+
+    lo, hi = c0 * (1 - search), c0 * (1 + search)
+    revs = min(8.0, revs_total)
+    best = c0
+    while True:
+        n = int(np.searchsorted(s, revs * c0))
+        n = max(n, 2)
+        # resolution of the maximum ~ C / (revs · highest order); sample it 8 times finer
+        step = c0 / (revs * bins / 8) / 8
+        grid = np.arange(lo, hi + step, step)
+        scores = np.array([score(c, n) for c in grid])
+        best = float(grid[int(np.argmax(scores))])
+        if revs >= revs_total:
+            break
+        width = 4 * step
+        lo, hi = best - width * 4, best + width * 4
+        revs = min(revs * 4, revs_total)
+    return best
+
+
+# --------------------------------------------------------------------------------------------
+# The analysis
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class AxleboxAnalysis:
+    """Result of :func:`analyze_recording`; ``to_dict()`` is the CLI/API JSON.
+
+    Attributes are in ``unit``; ``frequency_hz``/``psd``/``amplitude`` hold the averaged
+    spectrum over the selected stretch; ``order_spectrum`` the order-tracked spectrum or None.
+    """
+
+    unit: str
+    moving_rms: MovingRmsSummary
+    frequency_hz: np.ndarray
+    psd: np.ndarray
+    amplitude: np.ndarray
+    spectrum_info: dict
+    peaks: tuple[Peak, ...]
+    order_spectrum: OrderSpectrum | None
+    order_peaks: tuple[Peak, ...]
+    max_order: int
+    circumference_m: float | None
+    clipped_samples: int
+    warnings: tuple[str, ...]
+
+    def to_dict(self) -> dict:
+        osp = None
+        if self.order_spectrum is not None:
+            os_ = self.order_spectrum
+            orders = np.arange(1, self.max_order + 1)
+            orders = orders[orders * os_.block_revs < os_.amplitude.size]
+            k = orders * os_.block_revs
+            osp = [
+                {"order": int(n), "level": float(os_.amplitude[i]), "psd": float(os_.psd[i])}
+                for n, i in zip(orders, k, strict=True)
+            ]
+        info = dict(self.spectrum_info)
+        if self.order_spectrum is not None:
+            info["order_tracking"] = {
+                "block_revs": self.order_spectrum.block_revs,
+                "overlap": self.order_spectrum.overlap,
+                "samples_per_rev": self.order_spectrum.samples_per_rev,
+                "n_blocks": self.order_spectrum.n_blocks,
+                "circumference_m": self.order_spectrum.circumference_m,
+                "order_resolution": 1.0 / self.order_spectrum.block_revs,
+            }
+        return {
+            "unit": self.unit,
+            "level_kind": "amplitude_0_peak",
+            "psd_unit": f"{self.unit}^2/Hz",
+            "moving_rms": self.moving_rms.to_dict(),
+            "spectrum": info,
+            "peaks": [p.to_dict() for p in self.peaks],
+            "order_spectrum": osp,
+            "order_peaks": [p.to_dict() for p in self.order_peaks],
+            "circumference_m": self.circumference_m,
+            "clipped_samples": self.clipped_samples,
+            "warnings": list(self.warnings),
+        }
+
+
+def _window_speed_stats(v: np.ndarray, starts: np.ndarray, nperseg: int):
+    """Mean, min and max speed per window (min/max from 9 evenly spaced points; the speed
+    channel is slow and smooth, interpolated by the reader)."""
+    c = np.concatenate(([0.0], np.cumsum(v)))
+    mean = (c[starts + nperseg] - c[starts]) / nperseg
+    pts = v[starts[:, None] + np.linspace(0, nperseg - 1, 9).astype(int)[None, :]]
+    return mean, pts.min(axis=1), pts.max(axis=1)
+
+
+def _longest_stretch(vmin: np.ndarray, vmax: np.ndarray, tol: float) -> tuple[int, int]:
+    """Longest run [i, j) of consecutive windows whose overall (max − min)/mean ≤ tol."""
+    best = (0, 0)
+    w = vmin.size
+    for i in range(w):
+        if w - i <= best[1] - best[0]:
+            break
+        lo, hi = vmin[i], vmax[i]
+        j = i
+        while j < w:
+            lo2, hi2 = min(lo, vmin[j]), max(hi, vmax[j])
+            mid = 0.5 * (lo2 + hi2)
+            if mid <= 0 or (hi2 - lo2) > tol * mid:
+                break
+            lo, hi = lo2, hi2
+            j += 1
+        if j - i > best[1] - best[0]:
+            best = (i, j)
+    return best
+
+
+def analyze_recording(
+    rec: AxleboxRecording, *, radius_m: float, window_s: float = 2.0,
+    hop_s: float | None = None, overlap: float = DEFAULT_OVERLAP, unit: str | None = None,
+    speed_tolerance: float = DEFAULT_SPEED_TOLERANCE, n_peaks: int = 10, max_order: int = 40,
+    block_revs: int = DEFAULT_BLOCK_REVS, require_orders: bool = False,
+    estimate_circumference_from_signal: bool = False,
+) -> AxleboxAnalysis:  # fmt: skip
+    """Analyse an axle-box recording (``analytics.md``, "Axle-box acceleration").
+
+    - moving RMS over T_w = *window_s* with hop *hop_s* (default T_w/20), per contiguous
+      segment (windows never span a gap); mean, max, 99.85 % value, window count;
+    - averaged spectrum: Hann windows of T_w with *overlap* (default 50 %) per segment, PSD
+      [unit²/Hz] and amplitude [unit]; averaged over the longest constant-speed stretch
+      (speed range ≤ *speed_tolerance* × mean, default 2 %), or over all windows when the
+      speed is constant or unknown;  peaks mapped to wheel order n = f / f_rot,
+      f_rot = v/(2πR), with the stretch's mean speed;
+    - order tracking (:func:`order_track`) whenever speed is known, so that a varying speed
+      still gives an order spectrum; optional circumference estimate
+      (:func:`estimate_circumference`).
+
+    Parameters
+    ----------
+    rec : AxleboxRecording
+    radius_m : float
+        Wheel rolling radius R [m].
+    unit : str, optional
+        Report unit (``"g"`` or ``"m/s2"``), default the recording's.
+    require_orders : bool
+        Refuse (``InvalidRecording``, field ``speed_kmh``) instead of warning when no order
+        result can be given.
+
+    Returns
+    -------
+    AxleboxAnalysis
+    """
+    if not (math.isfinite(radius_m) and 0.1 <= radius_m <= 1.0):
+        raise InvalidParameter(f"wheel radius {radius_m!r} m outside 0.1–1 m", field="radius_m")
+    if not (0 < speed_tolerance < 1):
+        raise InvalidParameter("must be in (0, 1)", field="speed_tolerance")
+    _check_overlap(overlap)
+    fs = rec.sample_rate_hz
+    out_unit = normalize_unit(unit or rec.unit)
+    x = rec.in_unit(out_unit)
+    nperseg = _window_samples(window_s, fs)
+    hop_n = max(1, nperseg // 20) if hop_s is None else max(1, int(round(hop_s * fs)))
+    warnings: list[str] = []
+    segs = [(a, b) for a, b in rec.segments() if b - a >= nperseg]
+    if len(rec.segments()) > 1:
+        warnings.append(
+            f"{len(rec.segments()) - 1} time gap(s): analysed as {len(rec.segments())} "
+            "separate segments"
+        )
+    if not segs:
+        raise InvalidRecording(
+            f"record (or every segment between gaps) is shorter than one {window_s:g} s "
+            f"window ({nperseg} samples)",
+            field="acceleration",
+        )
+    fsc = rec.metadata.get("full_scale")
+    if fsc is not None:
+        fsc = float(fsc) * UNITS[rec.unit] / UNITS[out_unit]
+    n_clip, clip_level = detect_clipping(x, full_scale=fsc)
+    if n_clip:
+        warnings.append(
+            f"clipping: {n_clip} samples in flat tops at ±{clip_level:.6g} {out_unit}; RMS and "
+            "spectra are underestimated"
+        )
+
+    # moving RMS
+    rms = np.concatenate(
+        [moving_rms(x[a:b], fs, window_s=nperseg / fs, hop_s=hop_n / fs) for a, b in segs]
+    )
+    summary = summarize_rms(rms, window_s=nperseg / fs, hop_s=hop_n / fs)
+
+    # averaged spectrum over windows
+    noverlap = int(round(overlap * nperseg))
+    step = nperseg - noverlap
+    v_all = rec.speed_array_kmh()
+    spectra, vmean, vmin, vmax = [], [], [], []
+    f = None
+    for a, b in segs:
+        f, _, s = _spectrogram_windows(x[a:b], fs, nperseg, noverlap)
+        spectra.append(s)
+        if v_all is not None:
+            starts = np.arange(s.shape[1]) * step
+            m, lo, hi = _window_speed_stats(v_all[a:b], starts, nperseg)
+            vmean.append(m)
+            vmin.append(lo)
+            vmax.append(hi)
+    sxx = np.concatenate(spectra, axis=1)
+    n_win = sxx.shape[1]
+    sel = (0, n_win)
+    speed_mean = None
+    constant = False
+    if v_all is not None:
+        vmean, vmin, vmax = (np.concatenate(q) for q in (vmean, vmin, vmax))
+        sel = _longest_stretch(vmin, vmax, speed_tolerance)
+        if sel[1] > sel[0]:
+            constant = True
+            speed_mean = float(vmean[sel[0] : sel[1]].mean())
+            if sel != (0, n_win):
+                warnings.append(
+                    f"speed not constant: frequency spectrum over the longest constant-speed "
+                    f"stretch ({sel[1] - sel[0]} of {n_win} windows)"
+                )
+        else:
+            sel = (0, n_win)
+            warnings.append(
+                f"no window keeps its speed within ±{speed_tolerance * 50:g} %: frequency "
+                "peaks are not mapped to orders (see the order spectrum)"
+            )
+    else:
+        msg = "no speed: peaks are not mapped to wheel orders and no order spectrum is given"
+        if require_orders:
+            raise InvalidRecording(msg, field="speed_kmh")
+        warnings.append(msg)
+    psd = sxx[:, sel[0] : sel[1]].mean(axis=1)
+    df = float(f[1] - f[0])
+    amp = psd_to_amplitude(psd, df, nperseg)
+    f_rot = None
+    if constant and speed_mean and speed_mean > 0:
+        f_rot = speed_mean / 3.6 / (2 * math.pi * radius_m)
+    peaks = tuple(
+        Peak(
+            frequency_hz=pos,
+            level=float(amp[i]),
+            psd=p,
+            order=float(pos / f_rot) if f_rot else None,
+        )
+        for pos, p, i in spectral_peaks(f, psd, n_peaks=n_peaks, skip_below=df)
+    )
+    t = rec.times()
+    info = {
+        "window": "hann",
+        "window_s": nperseg / fs,
+        "overlap": noverlap / nperseg,
+        "frequency_resolution_hz": df,
+        "n_averages": int(sel[1] - sel[0]),
+        "n_windows": int(n_win),
+        "speed_kmh": speed_mean,
+        "speed_tolerance": speed_tolerance if v_all is not None else None,
+        "constant_speed": constant,
+        "rotation_frequency_hz": f_rot,
+    }
+    if v_all is not None and sel[1] > sel[0]:
+        # window start times of the stretch (windows are numbered across segments)
+        starts_t = np.concatenate([t[a + np.arange(s.shape[1]) * step]
+                                   for (a, _), s in zip(segs, spectra, strict=True)])  # fmt: skip
+        info["stretch_start_s"] = float(starts_t[sel[0]])
+        info["stretch_end_s"] = float(starts_t[sel[1] - 1] + nperseg / fs)
+
+    # order tracking
+    osp = None
+    order_peaks: tuple[Peak, ...] = ()
+    circ = None
+    if v_all is not None:
+        try:
+            if estimate_circumference_from_signal:
+                a, b = max(segs, key=lambda ab: ab[1] - ab[0])
+                circ = estimate_circumference(x[a:b], fs, v_all[a:b], radius_m)
+            m_rev = _samples_per_rev(v_all, fs, circ or 2 * math.pi * radius_m)
+            parts = [order_track(x[a:b], fs, v_all[a:b], radius_m, block_revs=block_revs,
+                                 overlap=overlap, circumference_m=circ, samples_per_rev=m_rev)
+                     for a, b in segs if _revs(v_all[a:b], fs, radius_m) >= block_revs]  # fmt: skip
+            if not parts:
+                raise InvalidRecording(
+                    f"fewer than {block_revs} wheel revolutions at speed in every segment",
+                    field="speed_kmh",
+                )
+            osp = _merge_orders(parts)
+            order_peaks = tuple(
+                Peak(frequency_hz=None, level=float(osp.amplitude[i]), psd=p, order=pos)
+                for pos, p, i in spectral_peaks(osp.order, osp.psd, n_peaks=n_peaks, skip_below=0.5)
+            )
+        except InvalidRecording as exc:
+            if require_orders:
+                raise
+            warnings.append(f"no order spectrum: {exc.problem}")
+    return AxleboxAnalysis(
+        unit=out_unit,
+        moving_rms=summary,
+        frequency_hz=f,
+        psd=psd,
+        amplitude=amp,
+        spectrum_info=info,
+        peaks=peaks,
+        order_spectrum=osp,
+        order_peaks=order_peaks,
+        max_order=int(max_order),
+        circumference_m=circ,
+        clipped_samples=n_clip,
+        warnings=tuple(warnings),
+    )
+
+
+def _samples_per_rev(v_kmh: np.ndarray, fs: float, circ: float) -> int:
+    """Power of two ≥ fs / f_rot at the lowest tracked speed, capped at 1024, at least 64."""
+    v = np.asarray(v_kmh)
+    moving = v[v >= MIN_TRACKING_SPEED_KMH]
+    if moving.size == 0:
+        return 64
+    need = fs * circ / (float(moving.min()) / 3.6)
+    return int(min(MAX_SAMPLES_PER_REV, max(64, 2 ** math.ceil(math.log2(need)))))
+
+
+def _revs(v_kmh: np.ndarray, fs: float, radius_m: float) -> float:
+    return float(np.sum(v_kmh[v_kmh >= MIN_TRACKING_SPEED_KMH]) / 3.6 / fs / (2 * math.pi
+                                                                              * radius_m))  # fmt: skip
+
+
+def _merge_orders(parts: list[OrderSpectrum]) -> OrderSpectrum:
+    """Average order spectra of several segments, weighted by their block counts (they share
+    M only when their speeds do: resample to the first one's order axis otherwise)."""
+    if len(parts) == 1:
+        return parts[0]
+    ref = parts[0]
+    total = np.zeros_like(ref.psd)
+    n = 0
+    for p in parts:
+        q = p.psd if p.order.size == ref.order.size else np.interp(ref.order, p.order, p.psd)
+        total += q * p.n_blocks
+        n += p.n_blocks
+    psd = total / n
+    nperseg = ref.samples_per_rev * ref.block_revs
+    return OrderSpectrum(
+        order=ref.order,
+        psd=psd,
+        amplitude=psd_to_amplitude(psd, ref.order[1] - ref.order[0], nperseg),
+        block_revs=ref.block_revs,
+        overlap=ref.overlap,
+        samples_per_rev=ref.samples_per_rev,
+        n_blocks=n,
+        circumference_m=ref.circumference_m,
+    )
