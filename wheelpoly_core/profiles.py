@@ -1,0 +1,425 @@
+"""Wheel roughness profiles: the container, validation, revolution check, closure, resampling.
+
+A roughness profile is the radius deviation r(x) [µm] of one rolling circle, sampled at
+positions x [mm] along the circumference at a uniform spacing Δx [mm].  Conventions (stated
+once, used everywhere):
+
+- samples are at x_k = x_0 + k·Δx, k = 0 … N−1, and a complete revolution has its *measured*
+  circumference C = N·Δx (sample N would coincide with sample 0);
+- several lateral tracks share one position grid: ``radius_deviation_um`` then has the shape
+  ``(n_tracks, N)`` (samples last) and ``track_mm`` holds one lateral position per track.
+
+References
+----------
+.. [1] EN 15610:2019, Railway applications — Acoustics — Rail and wheel roughness measurement
+   related to noise generation.
+.. [2] ``docs/decisions/profiles.md`` (full vs partial revolution, closure).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from wheelpoly_core.errors import InvalidProfile, PartialRevolution
+
+#: Largest plausible |radius deviation| [µm]: 10 mm is far beyond any wheel in service
+#: (EN 15313 OOR limits are ≤ 1.5 mm); bigger values are a unit or export error.
+MAX_ABS_DEVIATION_UM = 10_000.0
+#: Plausible sample spacing [mm] (devices sample at 0.1–5 mm; a rolling circle is ~2–4 m).
+SPACING_RANGE_MM = (0.01, 50.0)
+#: Allowed jitter of the position steps, as a fraction of the median spacing.
+SPACING_JITTER = 0.05
+#: Default tolerance on the revolution coverage N·Δx / (2πR) (see :func:`revolution_coverage`).
+REVOLUTION_TOLERANCE = 0.05
+#: Minimum number of samples of a usable profile.
+MIN_SAMPLES = 16
+
+
+@dataclass(frozen=True)
+class RoughnessProfile:
+    """A measured wheel roughness profile (one or several lateral tracks).
+
+    Attributes
+    ----------
+    position_mm : ndarray, shape (N,)
+        Position along the rolling circle [mm], strictly increasing, uniform spacing.
+    radius_deviation_um : ndarray, shape (N,) or (n_tracks, N)
+        Radius deviation [µm] (positive = larger radius).
+    spacing_mm : float
+        Sample spacing Δx [mm].
+    metadata : dict
+        Header data: ``vehicle``, ``wheelset``, ``measured_at`` (ISO 8601), ``base_distance_mm``,
+        ``trace_offset_mm``, ``declared_points``, ``device``, ... (plain JSON types).
+    track_mm : ndarray, shape (n_tracks,), optional
+        Lateral position of each track [mm]; None for a single unnamed track.
+    """
+
+    position_mm: np.ndarray
+    radius_deviation_um: np.ndarray
+    spacing_mm: float
+    metadata: dict[str, Any] = field(default_factory=dict)
+    track_mm: np.ndarray | None = None
+
+    @property
+    def n_samples(self) -> int:
+        """Number of samples N per track."""
+        return int(self.position_mm.shape[0])
+
+    @property
+    def n_tracks(self) -> int:
+        """Number of lateral tracks (1 for a 1-D profile)."""
+        r = self.radius_deviation_um
+        return 1 if r.ndim == 1 else int(r.shape[0])
+
+    @property
+    def circumference_mm(self) -> float:
+        """Measured circumference C = N·Δx [mm] (assuming the record is one revolution)."""
+        return self.n_samples * self.spacing_mm
+
+    def tracks(self) -> list[np.ndarray]:
+        """The radius deviation of each track as a list of 1-D arrays [µm]."""
+        r = self.radius_deviation_um
+        return [r] if r.ndim == 1 else [r[i] for i in range(r.shape[0])]
+
+
+def make_profile(
+    position_mm,
+    radius_deviation_um,
+    *,
+    metadata: dict[str, Any] | None = None,
+    track_mm=None,
+    lines=None,
+    max_abs_um: float = MAX_ABS_DEVIATION_UM,
+) -> RoughnessProfile:
+    """Validate arrays and build a :class:`RoughnessProfile`.
+
+    Checks, each raising :class:`~wheelpoly_core.errors.InvalidProfile` that names the field
+    and, when *lines* is given, the 1-based source line:
+
+    - at least :data:`MIN_SAMPLES` samples, matching lengths;
+    - finite positions and values;
+    - strictly increasing positions with uniform spacing (each step within
+      :data:`SPACING_JITTER` of the median step Δx), Δx within :data:`SPACING_RANGE_MM`;
+    - |r| ≤ *max_abs_um* [µm] (absurd magnitudes are unit or export errors).
+
+    Parameters
+    ----------
+    position_mm : array_like, shape (N,)
+        Positions [mm].
+    radius_deviation_um : array_like, shape (N,) or (n_tracks, N)
+        Radius deviation [µm].
+    metadata : dict, optional
+        Header data, stored as given.
+    track_mm : array_like, shape (n_tracks,), optional
+        Lateral track positions [mm].
+    lines : array_like of int, shape (N,), optional
+        Source line of each sample (for error messages).
+    max_abs_um : float
+        Plausibility limit on |r| [µm].
+    """
+    x = np.asarray(position_mm, dtype=float)
+    r = np.asarray(radius_deviation_um, dtype=float)
+    lines = None if lines is None else np.asarray(lines)
+
+    def where(i: int) -> int | None:
+        return None if lines is None else int(lines[i])
+
+    if x.ndim != 1:
+        raise InvalidProfile("positions must be a 1-D sequence", field="position_mm")
+    if r.ndim not in (1, 2) or r.shape[-1] != x.shape[0]:
+        raise InvalidProfile(
+            f"{r.shape[-1] if r.ndim else 0} values for {x.shape[0]} positions",
+            field="radius_deviation_um",
+        )
+    n = x.shape[0]
+    if n < MIN_SAMPLES:
+        raise InvalidProfile(
+            f"only {n} samples; at least {MIN_SAMPLES} are needed", field="radius_deviation_um"
+        )
+    bad = np.flatnonzero(~np.isfinite(x))
+    if bad.size:
+        raise InvalidProfile(
+            f"position is not a finite number (sample {bad[0]})",
+            field="position_mm",
+            line=where(bad[0]),
+        )
+    bad = np.flatnonzero(~np.isfinite(r).reshape(-1, n).all(axis=0))
+    if bad.size:
+        raise InvalidProfile(
+            f"value is not a finite number (sample {bad[0]}, position {x[bad[0]]:g} mm)",
+            field="radius_deviation_um",
+            line=where(bad[0]),
+        )
+    steps = np.diff(x)
+    bad = np.flatnonzero(steps <= 0)
+    if bad.size:
+        i = bad[0] + 1
+        raise InvalidProfile(
+            f"positions must increase strictly: {x[i]:g} mm follows {x[i - 1]:g} mm",
+            field="position_mm",
+            line=where(i),
+        )
+    dx = float(np.median(steps))
+    if not SPACING_RANGE_MM[0] <= dx <= SPACING_RANGE_MM[1]:
+        raise InvalidProfile(
+            f"sample spacing {dx:g} mm outside the plausible range "
+            f"{SPACING_RANGE_MM[0]:g}–{SPACING_RANGE_MM[1]:g} mm",
+            field="position_mm",
+        )
+    bad = np.flatnonzero(np.abs(steps - dx) > SPACING_JITTER * dx)
+    if bad.size:
+        i = bad[0] + 1
+        raise InvalidProfile(
+            f"non-uniform spacing: step {steps[bad[0]]:g} mm to {x[i]:g} mm, expected {dx:g} mm",
+            field="position_mm",
+            line=where(i),
+        )
+    big = np.abs(r).reshape(-1, n).max(axis=0) > max_abs_um
+    bad = np.flatnonzero(big)
+    if bad.size:
+        v = r.reshape(-1, n)[:, bad[0]]
+        raise InvalidProfile(
+            f"implausible radius deviation {v[np.argmax(np.abs(v))]:g} µm at {x[bad[0]]:g} mm "
+            f"(limit ±{max_abs_um:g} µm; wrong unit?)",
+            field="radius_deviation_um",
+            line=where(bad[0]),
+        )
+    t = None
+    if track_mm is not None:
+        t = np.atleast_1d(np.asarray(track_mm, dtype=float))
+        if t.shape[0] != (1 if r.ndim == 1 else r.shape[0]) or not np.isfinite(t).all():
+            raise InvalidProfile("one finite lateral position per track needed", field="track_mm")
+    x.setflags(write=False)
+    r.setflags(write=False)
+    return RoughnessProfile(
+        position_mm=x,
+        radius_deviation_um=r,
+        spacing_mm=dx,
+        metadata=dict(metadata or {}),
+        track_mm=t,
+    )
+
+
+@dataclass(frozen=True)
+class RevolutionCheck:
+    """Outcome of :func:`revolution_coverage`.
+
+    Attributes
+    ----------
+    status : str
+        ``"full"``, ``"partial"`` (shorter than one circumference), ``"over"`` (longer) or
+        ``"unverified"`` (no reference radius: the record is taken as one revolution).
+    coverage : float or None
+        N·Δx / (2πR); None when unverified.
+    reference_circumference_mm : float or None
+        2πR [mm] of the reference radius.
+    measured_circumference_mm : float
+        N·Δx [mm].
+    """
+
+    status: str
+    coverage: float | None
+    reference_circumference_mm: float | None
+    measured_circumference_mm: float
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "status": self.status,
+            "coverage": self.coverage,
+            "reference_circumference_mm": self.reference_circumference_mm,
+            "measured_circumference_mm": self.measured_circumference_mm,
+        }
+
+
+def revolution_coverage(
+    profile: RoughnessProfile,
+    radius_m: float | None = None,
+    *,
+    tolerance: float = REVOLUTION_TOLERANCE,
+) -> RevolutionCheck:
+    """Decide whether a record covers one full revolution.
+
+    coverage = N·Δx / (2π·R·1000); the record is ``"full"`` when |coverage − 1| ≤ tolerance,
+    ``"partial"`` below, ``"over"`` above.  R is *radius_m* or, failing that,
+    ``metadata["nominal_radius_m"]``; without either the check is ``"unverified"``.
+
+    The device export carries no wheel radius and its declared point count (H11) equals the
+    number of rows even for a partial record, and the base distance (H09) is the device's
+    chord base, not a circumference: only a reference radius can tell a partial record
+    (see ``docs/decisions/profiles.md``).  The default tolerance of 5 % accepts a worn wheel
+    (≈ 20 mm below a 460 mm nominal radius) and refuses a record missing ≥ 5 % of the circle.
+
+    Parameters
+    ----------
+    profile : RoughnessProfile
+    radius_m : float, optional
+        Wheel rolling radius [m] (measured or nominal).
+    tolerance : float
+        Relative tolerance on the coverage [-].
+    """
+    c_meas = profile.circumference_mm
+    if radius_m is None:
+        radius_m = profile.metadata.get("nominal_radius_m")
+    if radius_m is None:
+        return RevolutionCheck("unverified", None, None, c_meas)
+    radius_m = float(radius_m)
+    if not (np.isfinite(radius_m) and 0.1 <= radius_m <= 1.0):
+        from wheelpoly_core.errors import InvalidParameter
+
+        raise InvalidParameter(
+            f"wheel radius {radius_m:g} m outside 0.1–1.0 m (radius, not diameter?)",
+            field="radius_m",
+        )
+    c_ref = 2e3 * np.pi * radius_m
+    cov = c_meas / c_ref
+    if cov < 1 - tolerance:
+        status = "partial"
+    elif cov > 1 + tolerance:
+        status = "over"
+    else:
+        status = "full"
+    return RevolutionCheck(status, float(cov), float(c_ref), float(c_meas))
+
+
+def require_full_revolution(check: RevolutionCheck) -> None:
+    """Raise :class:`PartialRevolution` unless *check* is full (or unverified)."""
+    if check.status in ("partial", "over"):
+        word = "less" if check.status == "partial" else "more"
+        raise PartialRevolution(
+            f"record covers {check.measured_circumference_mm:g} mm = {100 * check.coverage:.1f} % "
+            f"of the circumference 2πR = {check.reference_circumference_mm:.1f} mm "
+            f"({word} than one revolution); pass allow_partial to analyse it anyway",
+            field="position_mm",
+        )
+
+
+def ramp_response(n_samples: int) -> np.ndarray:
+    """One-sided DFT of the unit closure ramp u_k = k/N, k = 0 … N−1 (orders 0 … N//2).
+
+    U_n = Σ_k (k/N)·e^{−2πikn/N} = −1/(1 − e^{−2πin/N}) for n ≠ 0, U_0 = (N−1)/2.
+    """
+    n = np.arange(n_samples // 2 + 1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = -1.0 / (1.0 - np.exp(-2j * np.pi * n / n_samples))
+    u[0] = (n_samples - 1) / 2
+    return u
+
+
+def closure_drift(spectrum: np.ndarray, n_samples: int, *, from_order: int) -> float:
+    """Estimate the closure drift δ [µm] of a record from its DFT above *from_order*.
+
+    Model: r_k = p_k + δ·k/N with p periodic over the N samples.  The ramp's DFT is
+    δ·U_n (:func:`ramp_response`, decaying as 1/n); the periodic part is assumed to carry
+    no systematic ramp-shaped content above *from_order*, so δ is the least-squares fit of
+    X_n ≈ δ·U_n over orders n > from_order:  δ = Σ Re(conj(U_n)·X_n) / Σ |U_n|².
+    Exact for a band-limited profile; see ``docs/decisions/profiles.md``.
+
+    Parameters
+    ----------
+    spectrum : ndarray
+        ``numpy.fft.rfft`` of the record (length N//2 + 1).
+    n_samples : int
+        N.
+    from_order : int
+        Orders above this identify the drift.
+    """
+    u = ramp_response(n_samples)
+    sel = slice(from_order + 1, n_samples // 2 + (n_samples % 2))  # exclude the Nyquist bin
+    us, xs = u[sel], spectrum[sel]
+    den = float(np.sum(np.abs(us) ** 2))
+    if den == 0.0:
+        return 0.0
+    return float(np.sum((np.conj(us) * xs).real) / den)
+
+
+def remove_closure(
+    r_um: np.ndarray, *, from_order: int = 60
+) -> tuple[np.ndarray, float, np.ndarray]:
+    """Remove the closure drift and the mean of a one-revolution record.
+
+    Returns the periodic profile p_k = r_k − δ·k/N − mean, the drift δ [µm] (end-minus-start
+    mismatch over one circumference) and p's rfft (orders 0 … N//2).
+    See :func:`closure_drift` for the estimate.
+    """
+    r = np.asarray(r_um, dtype=float)
+    n = r.shape[-1]
+    spec = np.fft.rfft(r)
+    d = closure_drift(spec, n, from_order=min(from_order, max(n // 4, 1)))
+    spec = spec - d * ramp_response(n)
+    spec[0] = 0.0
+    p = np.fft.irfft(spec, n)
+    return p, d, spec
+
+
+def resample_periodic(
+    position_mm: np.ndarray, r_um: np.ndarray, circumference_mm: float, n_angles: int
+) -> np.ndarray:
+    """Resample a profile to *n_angles* equally spaced angles over exactly one circumference.
+
+    Angles θ_j = 2πj/n_angles at x_j = x_0 + j·C/n_angles; the samples inside [x_0, x_0 + C)
+    are interpolated by a periodic cubic spline (:class:`scipy.interpolate.CubicSpline`,
+    ``bc_type="periodic"``) closed by the first sample repeated at x_0 + C.  Samples beyond
+    one circumference are discarded.  Use this when C/Δx is not an integer.
+
+    Parameters
+    ----------
+    position_mm : ndarray, shape (N,)
+    r_um : ndarray, shape (N,)
+        Closure-corrected (periodic) radius deviation [µm].
+    circumference_mm : float
+        The circumference C [mm]; must not exceed the record by more than one spacing.
+    n_angles : int
+    """
+    from scipy.interpolate import CubicSpline
+
+    x = np.asarray(position_mm, dtype=float) - position_mm[0]
+    keep = x < circumference_mm - 1e-9 * circumference_mm
+    xs = np.append(x[keep], circumference_mm)
+    ys = np.append(np.asarray(r_um, dtype=float)[keep], r_um[0])
+    spline = CubicSpline(xs, ys, bc_type="periodic")
+    return spline(np.arange(n_angles) * (circumference_mm / n_angles))
+
+
+def remove_spikes(
+    r_um: np.ndarray, *, threshold_um: float = 20.0, window: int = 5
+) -> tuple[np.ndarray, int]:
+    """Replace isolated spikes by the local median (optional pre-processing).
+
+    A sample is a spike when it differs from the median of the *window* samples centred on it
+    (circularly) by more than *threshold_um* [µm]; such samples are replaced by that median.
+    Default parameters: window 5 samples, threshold 20 µm.  Returns the cleaned profile and
+    the number of samples replaced.
+    """
+    from scipy.ndimage import median_filter
+
+    r = np.asarray(r_um, dtype=float)
+    med = median_filter(r, size=window, mode="wrap")
+    spikes = np.abs(r - med) > threshold_um
+    out = np.where(spikes, med, r)
+    return out, int(spikes.sum())
+
+
+def curvature_process(r_um: np.ndarray, spacing_mm: float, radius_mm: float) -> np.ndarray:
+    """Curvature processing: the profile seen by a cylinder of radius *radius_mm* [mm].
+
+    As in EN 15610 [1]_, dips narrower than the contact partner's curvature allows are bridged:
+    a morphological closing (dilation then erosion) of r(x) by the circular arc
+    h(u) = ρ − √(ρ² − u²) [mm] (converted to µm), applied circularly.  The result is ≥ r
+    everywhere and equals r where the profile's curvature is below 1/ρ.  Typical ρ: the wheel
+    radius (a straight rail against the curved wheel has the same relative curvature).
+    """
+    r = np.asarray(r_um, dtype=float)
+    n = r.shape[0]
+    span_um = float(r.max() - r.min())
+    # the arc rises above the profile's span beyond u_max: no need to look further
+    u_max = min(np.sqrt(2 * radius_mm * span_um / 1000.0 + (span_um / 1000.0) ** 2), radius_mm)
+    w = max(int(np.ceil(u_max / spacing_mm)), 1)
+    w = min(w, n // 2)
+    u = np.arange(-w, w + 1) * spacing_mm
+    h_um = 1000.0 * (radius_mm - np.sqrt(np.maximum(radius_mm**2 - u**2, 0.0)))
+    idx = (np.arange(n)[:, None] + np.arange(-w, w + 1)[None, :]) % n
+    lowest = np.max(r[idx] - h_um[None, :], axis=1)  # disc bottom height at each centre
+    return np.min(lowest[idx] + h_um[None, :], axis=1)
