@@ -261,7 +261,7 @@ def detect_clipping(x: np.ndarray, *, full_scale: float | None = None, min_run: 
 def _window_samples(window_s: float, fs: float, name: str = "window_s") -> int:
     if not (math.isfinite(window_s) and window_s > 0):
         raise InvalidParameter(f"must be a positive duration, got {window_s!r}", field=name)
-    n = int(round(window_s * fs))
+    n = round(window_s * fs)
     if n < 2:
         raise InvalidParameter(f"{window_s!r} s is less than two samples at {fs:g} Hz", field=name)
     return n
@@ -403,7 +403,7 @@ def averaged_spectrum(
             f"record shorter than one {window_s:g} s window", field="acceleration"
         )
     f, p = welch(
-        x, fs, window="hann", nperseg=nperseg, noverlap=int(round(overlap * nperseg)),
+        x, fs, window="hann", nperseg=nperseg, noverlap=round(overlap * nperseg),
         detrend="constant", scaling="density",
     )  # fmt: skip
     return f, p, psd_to_amplitude(p, f[1] - f[0], nperseg)
@@ -428,7 +428,9 @@ def _spectrogram_windows(x: np.ndarray, fs: float, nperseg: int, noverlap: int):
 @dataclass(frozen=True)
 class Peak:
     """A spectral peak: frequency [Hz] (or None in the order domain), level (0-peak
-    amplitude [unit]), PSD [unit²/Hz or unit²/order], wheel order (None without speed)."""
+    amplitude [unit], corrected for the Hann window's scalloping at the interpolated peak
+    position), PSD of the peak bin [unit²/Hz or unit²/order], wheel order (None without
+    speed)."""
 
     frequency_hz: float | None
     level: float
@@ -458,7 +460,9 @@ def spectral_peaks(
 
     Returns
     -------
-    list of (position, psd_value, bin_index), strongest first.
+    list of (position, psd_value, bin_index, gain), strongest first; *gain* is the Hann
+    window's amplitude response at the peak's offset δ from the bin centre,
+    sinc(δ)/(1 − δ²), by which the bin's amplitude is divided to undo scalloping.
     """
     from scipy.signal import find_peaks
 
@@ -470,13 +474,14 @@ def spectral_peaks(
     step = float(axis[1] - axis[0])
     out = []
     for i in idx:
-        pos = float(axis[i])
+        delta = 0.0
         if 0 < i < psd.size - 1 and (psd[i - 1 : i + 2] > 0).all():
             a, b, c = np.log(psd[i - 1 : i + 2])
             den = a - 2 * b + c
             if den < 0:
-                pos += step * 0.5 * (a - c) / den
-        out.append((float(pos), float(psd[i]), int(i)))
+                delta = float(np.clip(0.5 * (a - c) / den, -0.5, 0.5))
+        gain = float(np.sinc(delta) / (1.0 - delta * delta))
+        out.append((float(axis[i] + step * delta), float(psd[i]), int(i), gain))
     return out
 
 
@@ -578,13 +583,13 @@ def order_track(
         if theta[-1] * m < nperseg:
             continue
         grid = np.arange(int(theta[-1] * m) + 1) / m
-        pieces.append(np.interp(grid, theta, x[a:b] - x[a:b].mean()))
+        pieces.append(resample_at(x[a:b] - x[a:b].mean(), np.interp(grid, theta, _index(b - a))))
     if not pieces:
         raise InvalidRecording(
             f"fewer than {block_revs} wheel revolutions at speed for order tracking",
             field="speed_kmh",
         )
-    noverlap = int(round(overlap * nperseg))
+    noverlap = round(overlap * nperseg)
     total = None
     n_blocks = 0
     for y in pieces:
@@ -801,7 +806,7 @@ def analyze_recording(
     out_unit = normalize_unit(unit or rec.unit)
     x = rec.in_unit(out_unit)
     nperseg = _window_samples(window_s, fs)
-    hop_n = max(1, nperseg // 20) if hop_s is None else max(1, int(round(hop_s * fs)))
+    hop_n = max(1, nperseg // 20) if hop_s is None else max(1, round(hop_s * fs))
     warnings: list[str] = []
     segs = [(a, b) for a, b in rec.segments() if b - a >= nperseg]
     if len(rec.segments()) > 1:
@@ -832,7 +837,7 @@ def analyze_recording(
     summary = summarize_rms(rms, window_s=nperseg / fs, hop_s=hop_n / fs)
 
     # averaged spectrum over windows
-    noverlap = int(round(overlap * nperseg))
+    noverlap = round(overlap * nperseg)
     step = nperseg - noverlap
     v_all = rec.speed_array_kmh()
     spectra, vmean, vmin, vmax = [], [], [], []
@@ -882,11 +887,11 @@ def analyze_recording(
     peaks = tuple(
         Peak(
             frequency_hz=pos,
-            level=float(amp[i]),
+            level=float(amp[i] / g),
             psd=p,
             order=float(pos / f_rot) if f_rot else None,
         )
-        for pos, p, i in spectral_peaks(f, psd, n_peaks=n_peaks, skip_below=df)
+        for pos, p, i, g in spectral_peaks(f, psd, n_peaks=n_peaks, skip_below=df)
     )
     t = rec.times()
     info = {
@@ -928,8 +933,10 @@ def analyze_recording(
                 )
             osp = _merge_orders(parts)
             order_peaks = tuple(
-                Peak(frequency_hz=None, level=float(osp.amplitude[i]), psd=p, order=pos)
-                for pos, p, i in spectral_peaks(osp.order, osp.psd, n_peaks=n_peaks, skip_below=0.5)
+                Peak(frequency_hz=None, level=float(osp.amplitude[i] / g), psd=p, order=pos)
+                for pos, p, i, g in spectral_peaks(
+                    osp.order, osp.psd, n_peaks=n_peaks, skip_below=0.5
+                )
             )
         except InvalidRecording as exc:
             if require_orders:
@@ -953,18 +960,55 @@ def analyze_recording(
 
 
 def _samples_per_rev(v_kmh: np.ndarray, fs: float, circ: float) -> int:
-    """Power of two ≥ fs / f_rot at the lowest tracked speed, capped at 1024, at least 64."""
+    """Samples per revolution M: the smallest FFT-friendly (5-smooth) even number ≥ fs / f_rot
+    at the lowest tracked speed, at least 64, capped at 1024."""
+    from scipy.fft import next_fast_len
+
     v = np.asarray(v_kmh)
     moving = v[v >= MIN_TRACKING_SPEED_KMH]
     if moving.size == 0:
         return 64
     need = fs * circ / (float(moving.min()) / 3.6)
-    return int(min(MAX_SAMPLES_PER_REV, max(64, 2 ** math.ceil(math.log2(need)))))
+    m = int(next_fast_len(max(64, math.ceil(need)), real=True))
+    if m % 2:
+        m = int(next_fast_len(m + 1, real=True))
+    return min(MAX_SAMPLES_PER_REV, m)
+
+
+def _index(n: int) -> np.ndarray:
+    return np.arange(n, dtype=np.float64)
+
+
+def resample_at(x: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Values of a uniformly sampled signal at fractional sample indices *u* (0 ≤ u ≤ n − 1).
+
+    Linear interpolation corrected for curvature, the form of a cubic spline with its
+    moments taken as second differences:
+
+        y(u) = (1 − f)·x_i + f·x_{i+1} − ½·f(1 − f)·[(1 − f)·M_i + f·M_{i+1}],
+        M_i = x_{i−1} − 2x_i + x_{i+1},  i = ⌊u⌋,  f = u − i.
+
+    Plain linear interpolation attenuates a sine by sinc²(f/fs) on average (−5 % at
+    f/fs = 0.12, e.g. order 20 at 300 km/h and 5 kHz); the correction leaves −0.4 % there and
+    costs two :func:`numpy.interp` calls (a gather-based Lagrange cubic is three times
+    slower).
+    """
+    x = np.asarray(x, dtype=np.float64)
+    idx = _index(x.size)
+    lin = np.interp(u, idx, x)
+    if x.size < 3:
+        return lin
+    m = np.empty_like(x)
+    m[1:-1] = x[:-2] - 2.0 * x[1:-1] + x[2:]
+    m[0], m[-1] = m[1], m[-2]
+    f = u - np.floor(u)
+    return lin - 0.5 * f * (1.0 - f) * np.interp(u, idx, m)
 
 
 def _revs(v_kmh: np.ndarray, fs: float, radius_m: float) -> float:
-    return float(np.sum(v_kmh[v_kmh >= MIN_TRACKING_SPEED_KMH]) / 3.6 / fs / (2 * math.pi
-                                                                              * radius_m))  # fmt: skip
+    """Wheel revolutions covered at tracking speed: Σ v / fs / (2πR)."""
+    moving = v_kmh[v_kmh >= MIN_TRACKING_SPEED_KMH]
+    return float(np.sum(moving) / 3.6 / fs / (2 * math.pi * radius_m))
 
 
 def _merge_orders(parts: list[OrderSpectrum]) -> OrderSpectrum:
