@@ -1,0 +1,443 @@
+"""The synthetic demonstration fleet, and its loading into a database.
+
+One 8-car trainset, 4 axles per car, left and right wheels: 64 wheel positions. The model is
+phenomenological, tuned to the magnitudes of a published field campaign on a 300 km/h train
+(analytics.md, "Typical magnitudes"); it is *not* a simulation. Everything is derived from
+one seed, and each profile/recording from its own sub-seed ``(seed, wheel index, mileage
+index, kind)``, so any item can be regenerated alone and the whole fleet is identical from run
+to run.
+
+Profile of wheel w at mileage m since re-profiling (radius deviation r(x), x = 0…C−Δx,
+Δx = 1 mm, C = N·Δx with N = round(2πR/Δx)), θ = 2πx/C:
+
+    r = a1 cos(θ+φ1) + a3 cos(3θ+φ3)                       turning residue (constant)
+      + a_p(m) cos(nθ+φp) + 0.25 a_p(m) cos((n+1)θ+φq)     polygon of order n (17–20)
+      + Σ_k b_k cos(kθ+ψk),  b_k = |N(0,1)|·0.6 µm·(k/2)^−½  background roughness, k = 2…60
+      + flat (haversine dip −(D/2)(1−cos(2π(x−x0)/L)), D = L²/(16R)) on two wheels
+      + N(0, 0.15 µm) measurement noise
+
+with a_p(m) = a0 + g·m for m ≤ 80 Mm and a0 + g·80 + 1.4·g·(m − 80) beyond (faster growth
+after 70–90 Mm), g per axle (left and right alike, ±8 %): 0.12–0.42 µm/Mm on 22 of 32
+axles, 0.01–0.04 µm/Mm on the others. Radii 0.415–0.455 m, equal on the two wheels of an axle.
+
+Axle-box acceleration (vertical, g) at constant speed v = 300 km/h, f_s = 5 kHz, 4 s: each
+roughness order k passes at f_k = k·v/(2πR) and is transmitted as an acceleration amplitude
+H·(2πf_k)²·a_k (a wheel following its roughness, H = 0.9); the polygon's 2nd and 3rd
+multiples are added at 25 % and 12 % of its fundamental (contact non-linearity); plus
+band-limited background vibration (rms 3.5 g, 30–2000 Hz), two weld impacts per second
+(30–150 g, 2 ms decay) and one impact per revolution at a flat (0.6 g per µm of depth). This
+gives a moving RMS of about 5 g just after turning and about 40–50 g on the worst wheels near
+110 Mm, with peaks of a few hundred g.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from datetime import UTC, datetime, timedelta
+from typing import Any
+
+import numpy as np
+
+DEFAULT_SEED = 20261213
+TRAINSET = "CR400-0101"
+N_CARS = 8
+N_AXLES = 4
+SIDES = ("L", "R")
+#: Mileages since re-profiling at which every wheel is measured [km].
+MILEAGES_KM = (1_000.0, 25_000.0, 50_000.0, 80_000.0, 110_000.0)
+#: Odometer reading of the trainset at its last re-profiling [km].
+REPROFILING_ODOMETER_KM = 2_350_000.0
+REPROFILED_AT = datetime(2026, 7, 20, 6, 0, tzinfo=UTC)
+KM_PER_DAY = 1_500.0
+SPACING_MM = 1.0
+SPEED_KMH = 300.0
+SAMPLE_RATE_HZ = 5_000.0
+RECORDING_S = 4.0
+G0 = 9.80665  # standard gravity [m/s²]
+TRANSMISSIBILITY = 0.9
+GROWTH_KNEE_KM = 80_000.0
+GROWTH_AFTER_KNEE = 1.4
+
+
+@dataclass(frozen=True)
+class Flat:
+    """A wheel flat: length L [mm] at position x0 [mm], present from a mileage on [km]."""
+
+    length_mm: float
+    position_mm: float
+    from_mileage_km: float
+
+    def depth_mm(self, radius_m: float) -> float:
+        """Depth of a rounded (haversine) flat, D = L²/(16R) [mm]."""
+        return self.length_mm**2 / (16.0 * radius_m * 1e3)
+
+
+@dataclass(frozen=True)
+class WheelSpec:
+    """Model parameters of one wheel (amplitudes 0-peak [µm], phases [rad])."""
+
+    index: int
+    trainset: str
+    car: int
+    axle: int
+    side: str
+    radius_m: float
+    order1_um: float
+    order1_phase: float
+    order3_um: float
+    order3_phase: float
+    polygon_order: int
+    polygon_initial_um: float
+    growth_um_per_mm: float  # µm per Mm (10³ km)
+    polygon_phase: float
+    neighbour_phase: float
+    flat: Flat | None = None
+
+    @property
+    def key(self) -> str:
+        """The wheel key ``TRAINSET/car/axle/side``."""
+        return f"{self.trainset}/{self.car}/{self.axle}/{self.side}"
+
+    def polygon_amplitude_um(self, mileage_km: float) -> float:
+        """Polygon amplitude a_p(m) [µm, 0-peak] at ``mileage_km`` since re-profiling."""
+        m = mileage_km / 1e3
+        knee = GROWTH_KNEE_KM / 1e3
+        g = self.growth_um_per_mm
+        if m <= knee:
+            return self.polygon_initial_um + g * m
+        return self.polygon_initial_um + g * knee + GROWTH_AFTER_KNEE * g * (m - knee)
+
+
+@dataclass(frozen=True)
+class FleetModel:
+    """The demo fleet: wheels, measurement mileages and the calendar."""
+
+    seed: int
+    wheels: tuple[WheelSpec, ...]
+    mileages_km: tuple[float, ...] = MILEAGES_KM
+    reprofiling_odometer_km: float = REPROFILING_ODOMETER_KM
+    reprofiled_at: datetime = REPROFILED_AT
+    km_per_day: float = KM_PER_DAY
+    recording_cars: tuple[int, ...] = field(default=(1,))
+
+    def measured_at(self, spec: WheelSpec, mileage_km: float) -> datetime:
+        """When the wheel was measured at ``mileage_km`` since re-profiling (UTC)."""
+        days = mileage_km / self.km_per_day
+        return self.reprofiled_at + timedelta(days=days, minutes=2 * spec.index)
+
+    def odometer_km(self, mileage_km: float) -> float:
+        """Trainset odometer reading [km] at ``mileage_km`` since re-profiling."""
+        return self.reprofiling_odometer_km + mileage_km
+
+    def recordings(self) -> Iterator[tuple[WheelSpec, int, float]]:
+        """(wheel, mileage index, mileage) of every axle-box recording of the demo.
+
+        Every wheel at the latest mileage; the wheels of ``recording_cars`` at every mileage
+        (a history for the growth figure and the correlation statistics).
+        """
+        last = len(self.mileages_km) - 1
+        for spec in self.wheels:
+            for j, m in enumerate(self.mileages_km):
+                if j == last or spec.car in self.recording_cars:
+                    yield spec, j, m
+
+
+def fleet_model(seed: int = DEFAULT_SEED, trainset: str = TRAINSET) -> FleetModel:
+    """Draw the 64 wheel specifications of the demo trainset from ``seed``."""
+    rng = np.random.default_rng([seed, 0])
+    n_axles = N_CARS * N_AXLES
+    polygonising = np.zeros(n_axles, dtype=bool)
+    polygonising[rng.choice(n_axles, size=22, replace=False)] = True
+    flats = {
+        (3, 2, "L"): Flat(length_mm=30.0, position_mm=700.0, from_mileage_km=100_000.0),
+        (6, 4, "R"): Flat(length_mm=60.0, position_mm=1900.0, from_mileage_km=100_000.0),
+    }
+    wheels = []
+    for a in range(n_axles):
+        car, axle = a // N_AXLES + 1, a % N_AXLES + 1
+        radius = float(rng.uniform(0.415, 0.455))
+        order = int(rng.integers(17, 21))
+        growth = float(rng.uniform(0.12, 0.42) if polygonising[a] else rng.uniform(0.01, 0.04))
+        a1 = float(rng.uniform(2.0, 18.0))
+        a3 = float(rng.uniform(0.8, 6.0))
+        for side in SIDES:
+            wheels.append(
+                WheelSpec(
+                    index=len(wheels),
+                    trainset=trainset,
+                    car=car,
+                    axle=axle,
+                    side=side,
+                    radius_m=round(radius, 4),
+                    order1_um=a1 * float(rng.uniform(0.8, 1.2)),
+                    order1_phase=float(rng.uniform(0, 2 * np.pi)),
+                    order3_um=a3 * float(rng.uniform(0.8, 1.2)),
+                    order3_phase=float(rng.uniform(0, 2 * np.pi)),
+                    polygon_order=order,
+                    polygon_initial_um=float(rng.uniform(0.3, 1.0)),
+                    growth_um_per_mm=growth * float(1.0 + 0.08 * rng.standard_normal()),
+                    polygon_phase=float(rng.uniform(0, 2 * np.pi)),
+                    neighbour_phase=float(rng.uniform(0, 2 * np.pi)),
+                    flat=flats.get((car, axle, side)),
+                )
+            )
+    return FleetModel(seed=seed, wheels=tuple(wheels))
+
+
+def _item_rng(model: FleetModel, spec: WheelSpec, j: int, kind: int) -> np.random.Generator:
+    return np.random.default_rng([model.seed, 1 + spec.index, j, kind])
+
+
+def roughness_orders(spec: WheelSpec, mileage_km: float, rng: np.random.Generator) -> dict:
+    """The harmonic content {order: (amplitude µm, phase rad)} of the wheel at a mileage."""
+    k = np.arange(2, 61)
+    b = np.abs(rng.standard_normal(k.size)) * 0.6 * (k / 2.0) ** -0.5
+    psi = rng.uniform(0, 2 * np.pi, k.size)
+    comps = {int(kk): [float(bb), float(pp)] for kk, bb, pp in zip(k, b, psi, strict=True)}
+    comps[1] = [spec.order1_um, spec.order1_phase]
+    comps[3] = [comps[3][0] + spec.order3_um, spec.order3_phase]
+    a_p = spec.polygon_amplitude_um(mileage_km)
+    n = spec.polygon_order
+    comps[n] = [comps[n][0] + a_p, spec.polygon_phase]
+    comps[n + 1] = [comps[n + 1][0] + 0.25 * a_p, spec.neighbour_phase]
+    return {kk: (v[0], v[1]) for kk, v in sorted(comps.items())}
+
+
+def profile_samples(model: FleetModel, spec: WheelSpec, j: int) -> tuple[np.ndarray, np.ndarray]:
+    """Positions [mm] and radius deviation [µm] of wheel ``spec`` at mileage index ``j``."""
+    mileage = model.mileages_km[j]
+    rng = _item_rng(model, spec, j, 0)
+    n_samples = round(2 * math.pi * spec.radius_m * 1e3 / SPACING_MM)
+    x = np.arange(n_samples) * SPACING_MM
+    circumference = n_samples * SPACING_MM
+    theta = 2 * np.pi * x / circumference
+    r = np.zeros(n_samples)
+    for k, (amp, phase) in roughness_orders(spec, mileage, rng).items():
+        r += amp * np.cos(k * theta + phase)
+    flat = spec.flat
+    if flat is not None and mileage >= flat.from_mileage_km:
+        depth_um = flat.depth_mm(spec.radius_m) * 1e3
+        u = x - flat.position_mm
+        inside = (u >= 0) & (u <= flat.length_mm)
+        r[inside] -= 0.5 * depth_um * (1 - np.cos(2 * np.pi * u[inside] / flat.length_mm))
+    r += rng.normal(0.0, 0.15, n_samples)
+    return x, np.round(r, 3)
+
+
+def axlebox_samples(
+    model: FleetModel,
+    spec: WheelSpec,
+    j: int,
+    *,
+    duration_s: float = RECORDING_S,
+    sample_rate_hz: float = SAMPLE_RATE_HZ,
+    speed_kmh: float = SPEED_KMH,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Time [s] and vertical axle-box acceleration [g] of ``spec`` at mileage index ``j``."""
+    from scipy import signal
+
+    mileage = model.mileages_km[j]
+    rng = _item_rng(model, spec, j, 1)
+    n = round(duration_s * sample_rate_hz)
+    t = np.arange(n) / sample_rate_hz
+    v = speed_kmh / 3.6
+    f_rot = v / (2 * np.pi * spec.radius_m)
+    accel = np.zeros(n)
+    # roughness orders seen through the wheel's motion: amplitude H·ω²·a
+    comps = roughness_orders(spec, mileage, _item_rng(model, spec, j, 0))
+    phase0 = rng.uniform(0, 2 * np.pi)
+    for k, (amp_um, phase) in comps.items():
+        f = k * f_rot
+        if f >= 0.45 * sample_rate_hz:
+            continue
+        a_g = TRANSMISSIBILITY * (2 * np.pi * f) ** 2 * amp_um * 1e-6 / G0
+        accel += a_g * np.cos(2 * np.pi * f * t + phase + k * phase0)
+    # contact non-linearity: 2nd and 3rd multiples of the polygon's passing frequency
+    n_p = spec.polygon_order
+    f_p = n_p * f_rot
+    a_p_g = (
+        TRANSMISSIBILITY * (2 * np.pi * f_p) ** 2 * spec.polygon_amplitude_um(mileage) * 1e-6 / G0
+    )
+    for mult, rel in ((2, 0.25), (3, 0.12)):
+        if mult * f_p < 0.45 * sample_rate_hz:
+            accel += rel * a_p_g * np.cos(2 * np.pi * mult * f_p * t + rng.uniform(0, 2 * np.pi))
+    # background vibration: band-limited Gaussian noise, rms 3.5 g
+    sos = signal.butter(4, [30.0, 2000.0], btype="bandpass", fs=sample_rate_hz, output="sos")
+    noise = signal.sosfiltfilt(sos, rng.standard_normal(n + 2000))[1000:-1000]
+    accel += 3.5 * noise / np.std(noise)
+    # weld impacts and flat impacts: damped 900 Hz oscillations, 2 ms decay
+    tau, f_imp = 2e-3, 900.0
+    kernel_t = np.arange(round(8 * tau * sample_rate_hz)) / sample_rate_hz
+    kernel = np.exp(-kernel_t / tau) * np.sin(2 * np.pi * f_imp * kernel_t)
+    kernel /= np.max(np.abs(kernel))
+    impulses = np.zeros(n)
+    n_welds = rng.poisson(2.0 * duration_s)
+    impulses[rng.integers(0, n, n_welds)] += rng.uniform(30, 150, n_welds)
+    if spec.flat is not None and mileage >= spec.flat.from_mileage_km:
+        depth_um = spec.flat.depth_mm(spec.radius_m) * 1e3
+        first = rng.uniform(0, 1 / f_rot)
+        hits = np.arange(first, duration_s, 1 / f_rot)
+        impulses[np.round(hits * sample_rate_hz).astype(int) % n] += 0.6 * depth_um
+    accel += np.convolve(impulses, kernel)[:n]
+    return t, np.round(accel, 4)
+
+
+# ---------------------------------------------------------------------------------------------
+# Loading into a database (through the ingestion service, as an upload would)
+
+
+def profile_bytes(x: np.ndarray, r: np.ndarray, fmt: str, metadata: dict) -> bytes:
+    """A profile as the bytes of an upload: device ``.dat`` or CSV (wheelpoly's writers)."""
+    from wheelpoly_core import formats
+    from wheelpoly_core.profiles import make_profile
+
+    profile = make_profile(x, r, metadata=metadata)
+    if fmt == "dat":
+        return formats.write_profile_dat(profile)
+    if fmt == "csv":
+        return formats.write_profile_csv(profile)
+    raise ValueError(f"fmt: unknown profile format {fmt!r} (dat or csv)")
+
+
+def recording_bytes(t: np.ndarray, a_g: np.ndarray, fmt: str, metadata: dict) -> bytes:
+    """A recording (acceleration in g) as the bytes of an upload: CSV or Parquet."""
+    from wheelpoly_core import formats
+    from wheelpoly_core.axlebox import AxleboxRecording
+
+    rec = AxleboxRecording(
+        acceleration=a_g * G0,
+        sample_rate_hz=SAMPLE_RATE_HZ,
+        speed_kmh=SPEED_KMH,
+        metadata=metadata,
+        unit="g",
+    )
+    if fmt == "csv":
+        return formats.write_axlebox_csv(rec)
+    if fmt == "parquet":
+        return formats.write_axlebox_parquet(rec)
+    raise ValueError(f"fmt: unknown recording format {fmt!r} (csv or parquet)")
+
+
+def recorded_at(model: FleetModel, spec: WheelSpec, mileage_km: float) -> datetime:
+    """When the axle-box recording at ``mileage_km`` was made (an hour after the profile)."""
+    return model.measured_at(spec, mileage_km) + timedelta(hours=1)
+
+
+def recording_metadata(model: FleetModel, spec: WheelSpec, j: int) -> dict[str, Any]:
+    """Metadata lines of one synthetic recording (wheel position, time, mileage)."""
+    mileage = model.mileages_km[j]
+    return {
+        "trainset": spec.trainset,
+        "car": spec.car,
+        "axle": spec.axle,
+        "side": spec.side,
+        "recorded_at": recorded_at(model, spec, mileage).isoformat(),
+        "mileage_km": model.odometer_km(mileage),
+        "source": "wheelpoly synthetic demo fleet",
+    }
+
+
+def profile_metadata(model: FleetModel, spec: WheelSpec, j: int) -> dict[str, Any]:
+    """Device-style header fields of one synthetic profile."""
+    return {
+        "vehicle": spec.trainset,
+        "wheelset": f"{spec.car}-{spec.axle}",
+        "side": spec.side,
+        "measured_at": model.measured_at(spec, model.mileages_km[j]).isoformat(),
+        "device": "wheelpoly synthetic",
+    }
+
+
+def load_demo(
+    session_factory: Callable[[], Any],
+    settings: Any,
+    *,
+    seed: int = DEFAULT_SEED,
+    profile_format: str = "dat",
+    with_recordings: bool = True,
+    progress: Callable[[str], None] | None = None,
+) -> dict[str, int]:
+    """Load the demo fleet into the database through the ingestion service.
+
+    Every wheel gets its re-profiling event, then its profiles (oldest first) and its axle-box
+    recordings, each as one upload (one transaction) of the bytes a depot would send.
+    Idempotent: a second call finds every upload already stored (content hash) and adds
+    nothing.
+
+    Parameters
+    ----------
+    session_factory : callable
+        Returns a fresh SQLAlchemy session (``app.state.sessionmaker``).
+    settings : app.core.config.Settings
+        The service settings (limits, EN 15313 inputs).
+    seed : int
+        Seed of the fleet model.
+    profile_format : {"dat", "csv"}
+        Upload format of the profiles (the device export by default).
+    with_recordings : bool
+        Also load the axle-box recordings.
+    progress : callable, optional
+        Called with a short message after each wheel.
+
+    Returns
+    -------
+    dict
+        Counts: ``wheels``, ``profiles`` and ``recordings`` created, ``unchanged`` uploads.
+    """
+    from app.services.ingest import UploadMeta, ingest_profile, ingest_recording
+
+    model = fleet_model(seed)
+    counts = {"wheels": 0, "profiles": 0, "recordings": 0, "unchanged": 0}
+    recordings: dict[int, list[tuple[int, float]]] = {}
+    for spec, j, m in model.recordings():
+        recordings.setdefault(spec.index, []).append((j, m))
+    for spec in model.wheels:
+        _ensure_reprofiling(session_factory, model, spec)
+        counts["wheels"] += 1
+        for j, mileage in enumerate(model.mileages_km):
+            x, r = profile_samples(model, spec, j)
+            data = profile_bytes(x, r, profile_format, profile_metadata(model, spec, j))
+            meta = UploadMeta(
+                trainset=spec.trainset,
+                car=spec.car,
+                axle=spec.axle,
+                side=spec.side,
+                measured_at=model.measured_at(spec, mileage),
+                mileage_km=model.odometer_km(mileage),
+                radius_m=spec.radius_m,
+                device="wheelpoly synthetic",
+            )
+            with session_factory() as session:
+                result = ingest_profile(
+                    session, settings, data=data, meta=meta, filename=f"{spec.index}-{j}.dat"
+                )
+            counts["profiles" if result.created else "unchanged"] += 1
+        if with_recordings:
+            for j, mileage in recordings.get(spec.index, []):
+                t, a = axlebox_samples(model, spec, j)
+                data = recording_bytes(t, a, "csv", recording_metadata(model, spec, j))
+                meta = UploadMeta(
+                    trainset=spec.trainset,
+                    car=spec.car,
+                    axle=spec.axle,
+                    side=spec.side,
+                    measured_at=recorded_at(model, spec, mileage),
+                    mileage_km=model.odometer_km(mileage),
+                    radius_m=spec.radius_m,
+                    device="wheelpoly synthetic",
+                )
+                with session_factory() as session:
+                    result = ingest_recording(
+                        session, settings, data=data, meta=meta, filename=f"{spec.index}-{j}.csv"
+                    )
+                counts["recordings" if result.created else "unchanged"] += 1
+        if progress is not None:
+            progress(f"{spec.key}: loaded")
+    return counts
+
+
+def _ensure_reprofiling(session_factory: Callable[[], Any], model: FleetModel, spec: WheelSpec):
+    """Create the wheel (if new) and record its last re-profiling (once)."""
+    raise NotImplementedError  # filled in once the wheel service lands

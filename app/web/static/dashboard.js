@@ -1,0 +1,307 @@
+/* wheelpoly dashboard: fleet table and wheel page. Plain JavaScript, no build step.
+ *
+ * The API key is taken once from ?key=... (then removed from the address bar) or from the
+ * form, and kept in localStorage; every API call sends it as X-API-Key.
+ * The fleet table polls /api/v1/fleet/health with If-None-Match: an unchanged fleet costs
+ * a 304 with no body.
+ */
+(function () {
+  "use strict";
+
+  var KEY_STORE = "wheelpoly.apiKey";
+  var POLL_MS = 5000;
+  var STATUSES = ["alarm", "watch", "ok", "unknown"];
+  var API = "/api/v1";
+
+  function $(id) { return document.getElementById(id); }
+
+  function text(el, value) { el.textContent = value == null ? "" : String(value); return el; }
+
+  function el(tag, attrs, children) {
+    var node = document.createElement(tag);
+    Object.keys(attrs || {}).forEach(function (k) {
+      if (k === "class") node.className = attrs[k];
+      else if (k === "text") node.textContent = attrs[k];
+      else node.setAttribute(k, attrs[k]);
+    });
+    (children || []).forEach(function (c) { node.appendChild(c); });
+    return node;
+  }
+
+  // ---- API key -------------------------------------------------------------------------
+  function takeKeyFromUrl() {
+    var url = new URL(window.location.href);
+    var key = url.searchParams.get("key");
+    if (key) {
+      try { window.localStorage.setItem(KEY_STORE, key); } catch (e) { /* private mode */ }
+      url.searchParams.delete("key");
+      window.history.replaceState(null, "", url.pathname + url.search + url.hash);
+    }
+    return key;
+  }
+
+  var memoryKey = takeKeyFromUrl();
+
+  function apiKey() {
+    try { return window.localStorage.getItem(KEY_STORE) || memoryKey; } catch (e) { return memoryKey; }
+  }
+
+  function askForKey(reason) {
+    showMessage(reason || "Enter an API key with the reader role.");
+    $("key-box").hidden = false;
+  }
+
+  function setupKeyForm(onKey) {
+    $("key-form").addEventListener("submit", function (ev) {
+      ev.preventDefault();
+      var key = $("key-input").value.trim();
+      if (!key) return;
+      memoryKey = key;
+      try { window.localStorage.setItem(KEY_STORE, key); } catch (e) { /* ignore */ }
+      $("key-box").hidden = true;
+      hideMessage();
+      onKey();
+    });
+    var forget = $("forget-key");
+    if (forget) {
+      forget.addEventListener("click", function () {
+        try { window.localStorage.removeItem(KEY_STORE); } catch (e) { /* ignore */ }
+        memoryKey = null;
+        askForKey("Key forgotten. Enter an API key with the reader role.");
+      });
+    }
+  }
+
+  function showMessage(msg) { var m = $("message"); text(m, msg); m.hidden = false; }
+  function hideMessage() { $("message").hidden = true; }
+
+  function ApiError(status, detail) { this.status = status; this.detail = detail; }
+
+  // GET a JSON resource; opts.etag sends If-None-Match; resolves {status, etag, body}.
+  function getJson(path, opts) {
+    opts = opts || {};
+    var headers = { "Accept": "application/json" };
+    var key = apiKey();
+    if (key) headers["X-API-Key"] = key;
+    if (opts.etag) headers["If-None-Match"] = opts.etag;
+    return fetch(path, { headers: headers, cache: "no-store" }).then(function (resp) {
+      if (resp.status === 304) return { status: 304, etag: opts.etag, body: null };
+      return resp.json().catch(function () { return null; }).then(function (body) {
+        if (!resp.ok) {
+          var detail = body && (body.detail || body.title) || resp.statusText;
+          throw new ApiError(resp.status, detail);
+        }
+        return { status: resp.status, etag: resp.headers.get("ETag"), body: body };
+      });
+    });
+  }
+
+  function handleError(err) {
+    if (err instanceof ApiError && (err.status === 401 || err.status === 403)) {
+      askForKey("The API refused the key (" + err.status + "): " + err.detail);
+    } else if (err instanceof ApiError) {
+      showMessage("API error " + err.status + ": " + err.detail);
+    } else {
+      showMessage("Cannot reach the service: " + err);
+    }
+  }
+
+  function items(body, name) {
+    if (Array.isArray(body)) return body;
+    if (body && Array.isArray(body[name])) return body[name];
+    if (body && Array.isArray(body.items)) return body.items;
+    return [];
+  }
+
+  function urlKey(w) {
+    return w.url_key || [w.trainset, w.car, w.axle, w.side].join(".");
+  }
+
+  function badge(status) {
+    return el("span", { "class": "badge status-" + status, text: status });
+  }
+
+  function worstReason(reasons) {
+    return (reasons || []).filter(function (r) { return r.status !== "ok"; })[0] ||
+      (reasons || [])[0] || null;
+  }
+
+  // ---- fleet page ----------------------------------------------------------------------
+  function fleetPage() {
+    var etag = null;
+    var timer = null;
+    var knownTrainsets = {};
+    var selTrainset = $("filter-trainset");
+    var selStatus = $("filter-status");
+    var params = new URLSearchParams(window.location.search);
+    if (params.get("status")) selStatus.value = params.get("status");
+
+    function query() {
+      var q = new URLSearchParams();
+      if (selTrainset.value) q.set("trainset", selTrainset.value);
+      if (selStatus.value) q.set("status", selStatus.value);
+      var s = q.toString();
+      return API + "/fleet/health" + (s ? "?" + s : "");
+    }
+
+    function render(body) {
+      var wheels = items(body, "wheels");
+      var tbody = document.querySelector("#fleet-table tbody");
+      var rows = wheels.map(function (w) {
+        if (w.trainset && !knownTrainsets[w.trainset]) {
+          knownTrainsets[w.trainset] = true;
+          selTrainset.appendChild(el("option", { value: w.trainset, text: w.trainset }));
+        }
+        var reason = worstReason(w.reasons);
+        var link = el("a", { href: "/dashboard/wheels/" + encodeURIComponent(urlKey(w)),
+                             text: w.key || urlKey(w) });
+        var tr = el("tr", { "class": "status-" + w.status, "data-key": w.key || urlKey(w),
+                            "data-status": w.status }, [
+          el("td", {}, [link]),
+          el("td", { text: w.trainset }),
+          el("td", { text: w.car }),
+          el("td", { text: w.axle }),
+          el("td", { text: w.side }),
+          el("td", {}, [badge(w.status)]),
+          el("td", { text: reason ? reason.message : "" }),
+          el("td", { text: (w.updated_at || "").replace("T", " ").slice(0, 19) }),
+        ]);
+        return tr;
+      });
+      tbody.replaceChildren.apply(tbody, rows);
+      var counts = {};
+      wheels.forEach(function (w) { counts[w.status] = (counts[w.status] || 0) + 1; });
+      var summary = $("summary");
+      summary.replaceChildren.apply(summary, STATUSES.filter(function (s) { return counts[s]; })
+        .map(function (s) {
+          return el("span", {}, [badge(s), document.createTextNode(" " + counts[s])]);
+        }));
+    }
+
+    function poll() {
+      if (timer) window.clearTimeout(timer);
+      if (!apiKey()) { askForKey(); return; }
+      getJson(query(), { etag: etag }).then(function (res) {
+        hideMessage();
+        var now = new Date().toLocaleTimeString();
+        if (res.status === 304) {
+          text($("refresh-state"), "unchanged at " + now + " (304)");
+        } else {
+          etag = res.etag;
+          render(res.body);
+          text($("refresh-state"), "updated at " + now);
+        }
+        timer = window.setTimeout(poll, POLL_MS);
+      }).catch(function (err) {
+        handleError(err);
+        if (!(err instanceof ApiError && (err.status === 401 || err.status === 403))) {
+          timer = window.setTimeout(poll, POLL_MS * 2);
+        }
+      });
+    }
+
+    function refilter() {
+      etag = null;
+      var q = new URLSearchParams();
+      if (selStatus.value) q.set("status", selStatus.value);
+      window.history.replaceState(null, "", window.location.pathname + (q.toString() ? "?" + q : ""));
+      poll();
+    }
+    selTrainset.addEventListener("change", refilter);
+    selStatus.addEventListener("change", refilter);
+    setupKeyForm(poll);
+    poll();
+  }
+
+  // ---- wheel page ----------------------------------------------------------------------
+  var PLOT_CONFIG = { responsive: true, displaylogo: false };
+
+  function drawFigure(divId, path) {
+    var div = $(divId);
+    return getJson(path).then(function (res) {
+      return window.Plotly.newPlot(div, res.body.data, res.body.layout, PLOT_CONFIG);
+    }).catch(function (err) {
+      if (err instanceof ApiError && (err.status === 401 || err.status === 403)) throw err;
+      div.replaceChildren(el("div", { "class": "empty",
+        text: "No figure: " + (err.detail || err) }));
+    });
+  }
+
+  function noData(divId, msg) {
+    $(divId).replaceChildren(el("div", { "class": "empty", text: msg }));
+  }
+
+  function latest(list, field) {
+    return list.slice().sort(function (a, b) {
+      return String(a[field]).localeCompare(String(b[field])) || a.id - b.id;
+    }).pop();
+  }
+
+  function wheelPage() {
+    var parts = window.location.pathname.split("/");
+    var key = decodeURIComponent(parts[parts.length - 1]);
+    var base = API + "/wheels/" + encodeURIComponent(key);
+    text($("wheel-key"), key);
+    document.title = "wheelpoly · " + key;
+
+    function load() {
+      if (!apiKey()) { askForKey(); return; }
+      var health = getJson(base + "/health").then(function (res) {
+        var h = res.body;
+        var b = $("wheel-status");
+        b.className = "badge status-" + h.status;
+        text(b, h.status);
+        if (h.key) text($("wheel-key"), h.key);
+        var ul = $("reasons");
+        ul.replaceChildren.apply(ul, (h.reasons || []).map(function (r) {
+          return el("li", {}, [badge(r.status), document.createTextNode(" " + r.message)]);
+        }));
+        return h;
+      });
+      var growth = drawFigure("fig-growth", base + "/figures/growth");
+      var profiles = getJson(base + "/profiles").then(function (res) {
+        var list = items(res.body, "profiles");
+        if (!list.length) {
+          ["fig-order-spectrum", "fig-third-octave", "fig-polar"].forEach(function (d) {
+            noData(d, "No profile for this wheel yet.");
+          });
+          return;
+        }
+        var p = latest(list, "measured_at");
+        var pbase = API + "/profiles/" + p.id + "/figures/";
+        return Promise.all([
+          drawFigure("fig-order-spectrum", pbase + "order-spectrum"),
+          drawFigure("fig-third-octave", pbase + "third-octave"),
+          drawFigure("fig-polar", pbase + "polar"),
+        ]);
+      });
+      var recordings = getJson(base + "/axlebox-recordings").then(function (res) {
+        var list = items(res.body, "recordings");
+        if (!list.length) {
+          ["fig-moving-rms", "fig-spectrum"].forEach(function (d) {
+            noData(d, "No axle-box recording for this wheel yet.");
+          });
+          return;
+        }
+        var r = latest(list, "recorded_at");
+        var rbase = API + "/axlebox-recordings/" + r.id + "/figures/";
+        return Promise.all([
+          drawFigure("fig-moving-rms", rbase + "moving-rms"),
+          drawFigure("fig-spectrum", rbase + "spectrum"),
+        ]);
+      });
+      Promise.all([health, growth, profiles, recordings]).then(function () {
+        hideMessage();
+        document.body.setAttribute("data-loaded", "true");
+      }).catch(function (err) {
+        handleError(err);
+        document.body.setAttribute("data-loaded", "error");
+      });
+    }
+    setupKeyForm(load);
+    load();
+  }
+
+  if (document.body.getAttribute("data-page") === "fleet") fleetPage();
+  else if (document.body.getAttribute("data-page") === "wheel") wheelPage();
+})();
