@@ -143,7 +143,7 @@ def _arc_fit(x_mm, r, c_mm: float, max_order: int, dx: float):
     slope, icpt = np.polyfit(t, r, 1)
     det = r - (icpt + slope * t)
     w = get_window("hann", r.shape[0])
-    m = int(round(c_mm / dx))
+    m = round(c_mm / dx)
     buf = np.zeros(max(m, r.shape[0]))
     buf[: r.shape[0]] = det * w
     x = np.fft.rfft(buf)[1 : max_order + 1]
@@ -266,7 +266,7 @@ def analyze_profile(
         c = profile.circumference_mm
         source = "measured_circumference"
     resample = (not partial) and (abs(c - profile.n_samples * dx) > 1e-9 * c)
-    m = int(round(c / dx)) if resample else profile.n_samples
+    m = round(c / dx) if resample else profile.n_samples
     processing: dict[str, Any] = {
         "closure": {
             "method": "ramp fitted to orders above",
