@@ -291,7 +291,8 @@ def require_full_revolution(check: RevolutionCheck) -> None:
         raise PartialRevolution(
             f"record covers {check.measured_circumference_mm:g} mm = {100 * check.coverage:.1f} % "
             f"of the circumference 2πR = {check.reference_circumference_mm:.1f} mm "
-            f"({word} than one revolution); pass allow_partial to analyse it anyway",
+            f"({word} than one revolution); allow partial records (allow_partial, "
+            "CLI --allow-partial) to analyse it anyway",
             field="position_mm",
         )
 
