@@ -1,0 +1,143 @@
+"""Dependencies: the request's session, settings, the caller's role, the wheel in the path.
+
+``SessionDep`` gives one session per request (from ``app.state.sessionmaker``); the unit of
+work in the service commits. ``require_role(r)`` accepts ``X-API-Key: <token>`` or
+``Authorization: Bearer <token>`` and admits roles at or above *r* in the hierarchy
+``reader < uploader < planner < admin``: missing/unknown key → 401, lower role → 403.
+Resolved keys are cached in memory for ``KEY_CACHE_S`` seconds (revocation through the API
+clears the cache at once; a key revoked from another process is refused after at most that).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from typing import Annotated
+
+from fastapi import Depends, Request, Security
+from fastapi.concurrency import run_in_threadpool
+from fastapi.security import APIKeyHeader, HTTPAuthorizationCredentials, HTTPBearer
+from sqlalchemy.orm import Session
+
+from app.core.config import Settings
+from app.core.errors import Problem, field_error
+from app.core.security import Role, hash_token
+from app.db import repositories as repo
+from app.db.models import Wheel
+
+KEY_CACHE_S = 10.0
+
+api_key_header = APIKeyHeader(name="X-API-Key", auto_error=False, description="API key")
+bearer = HTTPBearer(auto_error=False, description="API key as a bearer token")
+
+
+def get_session(request: Request) -> Iterator[Session]:
+    with request.app.state.sessionmaker() as session:
+        yield session
+
+
+def get_settings_dep(request: Request) -> Settings:
+    return request.app.state.settings
+
+
+SessionDep = Annotated[Session, Depends(get_session)]
+SettingsDep = Annotated[Settings, Depends(get_settings_dep)]
+
+
+@dataclass(frozen=True)
+class Principal:
+    """The authenticated caller."""
+
+    role: Role
+    key_id: int | None
+
+
+class KeyCache:
+    def __init__(self):
+        self._d: dict[str, tuple[float, Principal | None]] = {}
+
+    def get(self, h: str):
+        hit = self._d.get(h)
+        if hit is None or hit[0] < time.monotonic():
+            return None
+        return hit
+
+    def put(self, h: str, p: Principal | None) -> None:
+        if len(self._d) > 10_000:
+            self._d.clear()
+        self._d[h] = (time.monotonic() + KEY_CACHE_S, p)
+
+    def clear(self) -> None:
+        self._d.clear()
+
+
+def _lookup(request: Request, h: str) -> Principal | None:
+    with request.app.state.sessionmaker() as session:
+        key = repo.get_key_by_hash(session, h)
+        return None if key is None else Principal(Role(key.role), key.id)
+
+
+def _unauthorized(detail: str) -> Problem:
+    return Problem(
+        401,
+        detail,
+        errors=[field_error("X-API-Key", detail)],
+        headers={"WWW-Authenticate": 'Bearer realm="wheelpoly"'},
+    )
+
+
+def require_role(role: Role | str):
+    """Dependency admitting callers whose role is *role* or higher."""
+    needed = Role(role)
+
+    async def _dep(
+        request: Request,
+        api_key: Annotated[str | None, Security(api_key_header)] = None,
+        cred: Annotated[HTTPAuthorizationCredentials | None, Security(bearer)] = None,
+    ) -> Principal:
+        settings: Settings = request.app.state.settings
+        if settings.auth_mode == "disabled":
+            return Principal(Role.admin, None)
+        token = api_key or (cred.credentials if cred else None)
+        if not token:
+            raise _unauthorized("an API key is required (X-API-Key or Authorization: Bearer)")
+        h = hash_token(token)
+        cache: KeyCache = request.app.state.key_cache
+        hit = cache.get(h)
+        if hit is not None:
+            principal = hit[1]
+        else:
+            principal = await run_in_threadpool(_lookup, request, h)
+            cache.put(h, principal)
+        if principal is None:
+            raise _unauthorized("unknown or revoked API key")
+        if not principal.role.allows(needed):
+            raise Problem(
+                403,
+                f"this route needs the role '{needed}' (or higher); the key has '{principal.role}'",
+                errors=[field_error("X-API-Key", f"role '{principal.role}' is not enough")],
+            )
+        return principal
+
+    _dep.__name__ = f"require_{needed.value}"
+    return _dep
+
+
+def get_wheel(key: str, session: SessionDep) -> Wheel:
+    """The wheel named by the path's ``{key}`` (dotted ``CR400-0101.1.4.L``) or 404."""
+    wheel = repo.get_wheel_by_key(session, key)
+    if wheel is None:
+        raise Problem(
+            404,
+            f"no wheel {key!r} (path keys look like CR400-0101.1.4.L)",
+            errors=[field_error("key", "unknown wheel")],
+        )
+    return wheel
+
+
+WheelDep = Annotated[Wheel, Depends(get_wheel)]
+Reader = Depends(require_role(Role.reader))
+Uploader = Depends(require_role(Role.uploader))
+Planner = Depends(require_role(Role.planner))
+Admin = Depends(require_role(Role.admin))

@@ -1,0 +1,34 @@
+"""Correlation statistics."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal
+
+from fastapi import APIRouter, Query
+
+from app.api.deps import Reader, SessionDep
+from app.schemas.common import PROBLEM_RESPONSES
+from app.services import statistics as stats
+
+router = APIRouter(prefix="/statistics", tags=["statistics"], responses=PROBLEM_RESPONSES)
+
+
+@router.get("/correlation", response_model=dict[str, Any], dependencies=[Reader])
+def correlation(
+    session: SessionDep,
+    kind: Literal["acceleration_vs_roughness", "left_vs_right"] = "acceleration_vs_roughness",
+    order: Annotated[int | None, Query(ge=1, le=200)] = None,
+    trainset: Annotated[str | None, Query(pattern=r"^[A-Za-z0-9_-]{1,40}$")] = None,
+    tolerance_km: Annotated[float, Query(ge=0, le=1e6, allow_inf_nan=False)] = 2000.0,
+):
+    """Pearson/Spearman correlation with a confidence interval (fewer than 3 pairs → 422).
+
+    - ``acceleration_vs_roughness``: x = order level of the profile paired by mileage since
+      re-profiling (within ``tolerance_km``), y = axle-box peak moving RMS [g];
+    - ``left_vs_right``: x = left wheel's order level, y = right's, over axles.
+    """
+    if kind == "left_vs_right":
+        return stats.left_vs_right(session, order=order, trainset=trainset)
+    return stats.acceleration_vs_roughness(
+        session, order=order, trainset=trainset, tolerance_km=tolerance_km
+    )

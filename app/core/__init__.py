@@ -1,0 +1,1 @@
+"""Configuration, security helpers and problem details for the HTTP service."""

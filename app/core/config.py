@@ -1,0 +1,97 @@
+"""Service configuration: one pydantic-settings class, environment prefix ``WHEELPOLY_``.
+
+Every field can be set as an environment variable, e.g. ``WHEELPOLY_DATABASE_URL``,
+``WHEELPOLY_MAX_UPLOAD_BYTES``, ``WHEELPOLY_ORDER_LEVEL_ALARM_DB``.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from pathlib import Path
+from typing import Literal
+
+from pydantic import Field, model_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+
+class Settings(BaseSettings):
+    """All settings of the wheelpoly service (documented per field)."""
+
+    model_config = SettingsConfigDict(env_prefix="WHEELPOLY_", extra="ignore")
+
+    data_dir: Path = Field(
+        Path("wheelpoly-data"),
+        description="Directory for the default SQLite file and other service data.",
+    )
+    database_url: str | None = Field(
+        None,
+        description="SQLAlchemy URL; default: a SQLite file `wheelpoly.db` in the data dir. "
+        "PostgreSQL: `postgresql+psycopg://user@host:5432/db`.",
+    )
+    dask_scheduler: str | None = Field(
+        None, description="Dask scheduler address (tcp://host:8786) for forecast jobs."
+    )
+    max_upload_bytes: int = Field(
+        32 * 1024 * 1024, gt=0, description="Largest request body accepted [bytes] (413 above)."
+    )
+    auth_mode: Literal["api_key", "disabled"] = Field(
+        "api_key",
+        description="`api_key` (default): every /api route needs a key. `disabled`: every "
+        "request acts as admin — only for a single-user machine; refused unless "
+        "`allow_insecure_auth` is also set.",
+    )
+    allow_insecure_auth: bool = Field(False, description="Confirms `auth_mode=disabled`.")
+    migrate_on_startup: bool = Field(True, description="Run `alembic upgrade head` at start-up.")
+
+    # operator limits (health status)
+    order_band_low: int = Field(10, ge=1, description="Lowest polygon order watched.")
+    order_band_high: int = Field(30, ge=1, description="Highest polygon order watched.")
+    order_level_watch_db: float = Field(24.0, description="Order level for 'watch' [dB re 1 µm].")
+    order_level_alarm_db: float = Field(30.0, description="Order level for 'alarm' [dB re 1 µm].")
+    axlebox_rms_watch_g: float = Field(
+        20.0, gt=0, description="Axle-box peak RMS (99.85 % of the 2 s moving RMS) 'watch' [g]."
+    )
+    axlebox_rms_alarm_g: float = Field(50.0, gt=0, description="Axle-box peak RMS 'alarm' [g].")
+    forecast_watch_km: float = Field(
+        20_000.0, gt=0, description="'watch' when a forecast reaches the alarm within [km]."
+    )
+    # EN 15313 verdict inputs (service conditions of the fleet)
+    en15313_speed_kmh: float = Field(250.0, gt=0, description="Operating speed for EN 15313.")
+    en15313_axle_load_t: float = Field(17.0, gt=0, description="Axle load for EN 15313 [t].")
+    en15313_watch_fraction: float = Field(
+        0.8,
+        gt=0,
+        le=1,
+        description="'watch' when an EN 15313 value reaches this share of its limit.",
+    )
+    default_radius_m: float = Field(
+        0.46, gt=0, description="Wheel radius used when neither upload nor wheel gives one [m]."
+    )
+
+    @model_validator(mode="after")
+    def _check(self) -> Settings:
+        if self.order_band_low > self.order_band_high:
+            raise ValueError("order_band_low must not exceed order_band_high")
+        if self.order_level_watch_db > self.order_level_alarm_db:
+            raise ValueError("order_level_watch_db must not exceed order_level_alarm_db")
+        if self.axlebox_rms_watch_g > self.axlebox_rms_alarm_g:
+            raise ValueError("axlebox_rms_watch_g must not exceed axlebox_rms_alarm_g")
+        if self.auth_mode == "disabled" and not self.allow_insecure_auth:
+            raise ValueError(
+                "auth_mode=disabled lets anyone act as admin; set "
+                "WHEELPOLY_ALLOW_INSECURE_AUTH=1 to confirm"
+            )
+        return self
+
+    @property
+    def effective_database_url(self) -> str:
+        """The database URL in use (the default SQLite file when none is configured)."""
+        if self.database_url:
+            return self.database_url
+        return f"sqlite:///{(self.data_dir / 'wheelpoly.db').resolve()}"
+
+
+@lru_cache
+def get_settings() -> Settings:
+    """Settings from the environment (cached; tests pass their own to ``create_app``)."""
+    return Settings()

@@ -1,0 +1,210 @@
+"""SQLAlchemy 2 models (see docs/decisions/service.md for the choices).
+
+Raw samples are stored losslessly as a compressed ``.npz`` of float64 arrays
+(:mod:`app.db.samples`); the content hash is the SHA-256 of those arrays' bytes, unique per
+table, so an identical re-upload finds the existing row (and a race ends in the constraint).
+The analysis is stored whole as JSON (``to_dict()`` of the core result) and its key figures
+as indexed columns.
+"""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Any
+
+from sqlalchemy import (
+    JSON,
+    CheckConstraint,
+    Float,
+    ForeignKey,
+    Index,
+    Integer,
+    LargeBinary,
+    String,
+    Text,
+    UniqueConstraint,
+)
+from sqlalchemy.orm import Mapped, mapped_column, relationship
+
+from app.db.base import Base, UTCDateTime, utcnow
+
+HEALTH_STATUSES = ("ok", "watch", "alarm", "unknown")
+ROLES = ("reader", "uploader", "planner", "admin")
+JOB_STATUSES = ("queued", "running", "succeeded", "failed", "cancelled")
+
+
+def _in(column: str, values: tuple[str, ...]) -> str:
+    return f"{column} IN ({', '.join(repr(v) for v in values)})"
+
+
+class Wheel(Base):
+    """A wheel position (trainset, car, axle, side); ``key`` like ``CR400-0101/1/4/L``."""
+
+    __tablename__ = "wheel"
+    __table_args__ = (
+        UniqueConstraint("trainset", "car", "axle", "side"),
+        CheckConstraint(_in("side", ("L", "R")), name="side"),
+        CheckConstraint("car >= 0 AND axle >= 0", name="position"),
+    )
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    key: Mapped[str] = mapped_column(String(80), unique=True)
+    trainset: Mapped[str] = mapped_column(String(40), index=True)
+    car: Mapped[int] = mapped_column(Integer)
+    axle: Mapped[int] = mapped_column(Integer)
+    side: Mapped[str] = mapped_column(String(1))
+    nominal_radius_m: Mapped[float | None] = mapped_column(Float)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
+
+    health: Mapped[WheelHealth | None] = relationship(back_populates="wheel", uselist=False)
+
+    @property
+    def url_key(self) -> str:
+        """The key as used in URL paths: ``CR400-0101.1.4.L``."""
+        return f"{self.trainset}.{self.car}.{self.axle}.{self.side}"
+
+
+class Reprofiling(Base):
+    """A re-profiling (turning) event; growth is measured from the latest one."""
+
+    __tablename__ = "reprofiling"
+    __table_args__ = (Index(None, "wheel_id", "mileage_km"),)
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    wheel_id: Mapped[int] = mapped_column(ForeignKey("wheel.id", ondelete="CASCADE"))
+    done_at: Mapped[datetime] = mapped_column(UTCDateTime)
+    mileage_km: Mapped[float] = mapped_column(Float)
+    radius_m: Mapped[float | None] = mapped_column(Float)
+    note: Mapped[str | None] = mapped_column(Text)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
+
+
+class Profile(Base):
+    """A roughness profile measurement with its analysis."""
+
+    __tablename__ = "profile"
+    __table_args__ = (Index(None, "wheel_id", "measured_at"),)
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    wheel_id: Mapped[int] = mapped_column(ForeignKey("wheel.id", ondelete="CASCADE"))
+    measured_at: Mapped[datetime] = mapped_column(UTCDateTime)
+    mileage_km: Mapped[float] = mapped_column(Float, index=True)
+    mileage_since_reprofiling_km: Mapped[float | None] = mapped_column(Float)
+    device: Mapped[str | None] = mapped_column(String(120))
+    filename: Mapped[str | None] = mapped_column(String(255))
+    source_format: Mapped[str] = mapped_column(String(8))
+    spacing_mm: Mapped[float] = mapped_column(Float)
+    n_samples: Mapped[int] = mapped_column(Integer)
+    radius_m: Mapped[float] = mapped_column(Float)
+    content_hash: Mapped[str] = mapped_column(String(64), unique=True)
+    samples: Mapped[bytes] = mapped_column(LargeBinary, deferred=True)
+    device_metadata: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
+    analysis: Mapped[dict[str, Any]] = mapped_column(JSON)
+    verdicts: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
+    # key figures
+    dominant_order: Mapped[int | None] = mapped_column(Integer)
+    peak_to_peak_um: Mapped[float | None] = mapped_column(Float)
+    band_max_level_db: Mapped[float | None] = mapped_column(Float, index=True)
+    band_max_order: Mapped[int | None] = mapped_column(Integer)
+    max_flat_length_mm: Mapped[float | None] = mapped_column(Float)
+    oor_mm: Mapped[float | None] = mapped_column(Float)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
+
+    wheel: Mapped[Wheel] = relationship()
+
+
+class AxleboxRecording(Base):
+    """An axle-box acceleration recording with its analysis summary."""
+
+    __tablename__ = "axlebox_recording"
+    __table_args__ = (Index(None, "wheel_id", "recorded_at"),)
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    wheel_id: Mapped[int] = mapped_column(ForeignKey("wheel.id", ondelete="CASCADE"))
+    recorded_at: Mapped[datetime] = mapped_column(UTCDateTime)
+    mileage_km: Mapped[float] = mapped_column(Float, index=True)
+    mileage_since_reprofiling_km: Mapped[float | None] = mapped_column(Float)
+    device: Mapped[str | None] = mapped_column(String(120))
+    filename: Mapped[str | None] = mapped_column(String(255))
+    source_format: Mapped[str] = mapped_column(String(8))
+    sample_rate_hz: Mapped[float] = mapped_column(Float)
+    n_samples: Mapped[int] = mapped_column(Integer)
+    radius_m: Mapped[float] = mapped_column(Float)
+    speed_kmh_mean: Mapped[float | None] = mapped_column(Float)
+    content_hash: Mapped[str] = mapped_column(String(64), unique=True)
+    samples: Mapped[bytes] = mapped_column(LargeBinary, deferred=True)
+    device_metadata: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
+    analysis: Mapped[dict[str, Any]] = mapped_column(JSON)
+    # key figures [g]
+    rms_max_g: Mapped[float | None] = mapped_column(Float, index=True)
+    rms_p99_85_g: Mapped[float | None] = mapped_column(Float)
+    rms_mean_g: Mapped[float | None] = mapped_column(Float)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
+
+    wheel: Mapped[Wheel] = relationship()
+
+
+class WheelHealth(Base):
+    """Current health of a wheel. ``version`` increases on every change (ETags)."""
+
+    __tablename__ = "wheel_health"
+    __table_args__ = (CheckConstraint(_in("status", HEALTH_STATUSES), name="status"),)
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    wheel_id: Mapped[int] = mapped_column(ForeignKey("wheel.id", ondelete="CASCADE"), unique=True)
+    wheel_key: Mapped[str] = mapped_column(String(80))
+    trainset: Mapped[str] = mapped_column(String(40), index=True)
+    status: Mapped[str] = mapped_column(String(8), index=True)
+    reasons: Mapped[list[dict[str, Any]]] = mapped_column(JSON, default=list)
+    version: Mapped[int] = mapped_column(Integer, default=1)
+    updated_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
+
+    wheel: Mapped[Wheel] = relationship(back_populates="health")
+
+
+class ApiKey(Base):
+    """An API key: only the SHA-256 of the token is stored."""
+
+    __tablename__ = "api_key"
+    __table_args__ = (CheckConstraint(_in("role", ROLES), name="role"),)
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    key_hash: Mapped[str] = mapped_column(String(64), unique=True)
+    role: Mapped[str] = mapped_column(String(16))
+    name: Mapped[str | None] = mapped_column(String(120))
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
+    revoked_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
+
+
+class ForecastJob(Base):
+    """A forecast request; the database is the record of job state (see app.jobs)."""
+
+    __tablename__ = "forecast_job"
+    __table_args__ = (CheckConstraint(_in("status", JOB_STATUSES), name="status"),)
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    status: Mapped[str] = mapped_column(String(12), index=True, default="queued")
+    request: Mapped[dict[str, Any]] = mapped_column(JSON)
+    progress: Mapped[float] = mapped_column(Float, default=0.0)
+    error: Mapped[str | None] = mapped_column(Text)
+    runner: Mapped[str | None] = mapped_column(String(40))
+    created_by_key_id: Mapped[int | None] = mapped_column(
+        ForeignKey("api_key.id", ondelete="SET NULL")
+    )
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
+    started_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
+    finished_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
+
+
+class ForecastResult(Base):
+    """Per-wheel forecast of a job; unique per (job, wheel) so writes are idempotent."""
+
+    __tablename__ = "forecast_result"
+    __table_args__ = (UniqueConstraint("job_id", "wheel_id"),)
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    job_id: Mapped[int] = mapped_column(ForeignKey("forecast_job.id", ondelete="CASCADE"))
+    wheel_id: Mapped[int] = mapped_column(ForeignKey("wheel.id", ondelete="CASCADE"), index=True)
+    result: Mapped[dict[str, Any]] = mapped_column(JSON)
+    km_to_alarm: Mapped[float | None] = mapped_column(Float)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)

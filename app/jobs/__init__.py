@@ -1,0 +1,1 @@
+"""Background job running (forecasts): a runner protocol and an in-process runner."""

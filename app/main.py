@@ -1,0 +1,86 @@
+"""The FastAPI application: ``create_app(settings=None)``.
+
+Engine and session factory are built here (not at import); the lifespan migrates the
+database (``migrate_on_startup``), fails jobs interrupted by a previous crash, and disposes
+of the engine at shutdown.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import logging
+from contextlib import asynccontextmanager
+
+from fastapi import FastAPI
+from fastapi.concurrency import run_in_threadpool
+
+from app.api.deps import KeyCache
+from app.api.router import api_router
+from app.api.routes import ops
+from app.core.config import Settings, get_settings
+from app.core.errors import install_handlers
+from app.core.middleware import BodySizeLimit, Metrics, MetricsMiddleware
+from app.db.migrate import upgrade
+from app.db.session import make_engine, make_sessionmaker
+
+log = logging.getLogger("wheelpoly")
+
+OPTIONAL_ROUTERS = ("app.api.routes.figures", "app.web.routes")
+
+
+def _startup(app: FastAPI) -> None:
+    from app.jobs.runner import InlineRunner, recover_interrupted
+
+    settings: Settings = app.state.settings
+    if settings.migrate_on_startup:
+        upgrade(settings.effective_database_url)
+    with app.state.sessionmaker() as session:
+        failed = recover_interrupted(session)
+    if failed:
+        log.warning("jobs %s were running when the service stopped: marked failed", failed)
+    app.state.runner = InlineRunner(app.state.sessionmaker)
+
+
+@asynccontextmanager
+async def lifespan(app: FastAPI):
+    await run_in_threadpool(_startup, app)
+    try:
+        yield
+    finally:
+        app.state.runner.shutdown()
+        app.state.engine.dispose()
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    """Build the application for *settings* (default: from the environment)."""
+    settings = settings or get_settings()
+    url = settings.effective_database_url
+    if settings.database_url is None:
+        settings.data_dir.mkdir(parents=True, exist_ok=True)
+    app = FastAPI(
+        title="wheelpoly",
+        version="0.1.0",
+        summary="Condition monitoring of railway wheel polygonization",
+        description="Uploads of wheel roughness profiles and axle-box recordings, wheel "
+        "health, statistics. Authenticate with `X-API-Key: <key>` or `Authorization: Bearer "
+        "<key>`; roles reader < uploader < planner < admin. Errors are RFC 9457 problem "
+        "details. Wheel keys in paths use dots: `CR400-0101.1.4.L`.",
+        lifespan=lifespan,
+    )
+    app.state.settings = settings
+    app.state.engine = make_engine(url)
+    app.state.sessionmaker = make_sessionmaker(app.state.engine)
+    app.state.key_cache = KeyCache()
+    app.state.fleet_cache = {}
+    app.state.metrics = Metrics()
+
+    install_handlers(app)
+    app.include_router(ops.router)
+    app.include_router(api_router)
+    for name in OPTIONAL_ROUTERS:
+        if importlib.util.find_spec(name) is not None:
+            app.include_router(importlib.import_module(name).router)
+    app.add_middleware(BodySizeLimit, limit=settings.max_upload_bytes)
+    app.add_middleware(MetricsMiddleware, metrics=app.state.metrics)
+    return app

@@ -1,0 +1,90 @@
+"""Wheels, re-profiling, health."""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Any, Literal
+
+from pydantic import AwareDatetime, BaseModel, ConfigDict, Field
+
+Status = Literal["ok", "watch", "alarm", "unknown"]
+
+
+class WheelOut(BaseModel):
+    key: str = Field(examples=["CR400-0101/1/4/L"])
+    url_key: str = Field(examples=["CR400-0101.1.4.L"], description="the key as used in paths")
+    trainset: str
+    car: int
+    axle: int
+    side: Literal["L", "R"]
+    nominal_radius_m: float | None
+    status: Status
+    n_profiles: int | None = None
+    n_recordings: int | None = None
+
+
+class ReprofilingIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    done_at: AwareDatetime
+    mileage_km: float = Field(ge=0, le=1e8, allow_inf_nan=False)
+    radius_m: float | None = Field(None, ge=0.1, le=1.0, allow_inf_nan=False)
+    note: str | None = Field(None, max_length=2000)
+
+
+class ReprofilingOut(BaseModel):
+    model_config = ConfigDict(from_attributes=True)
+
+    id: int
+    wheel_key: str
+    done_at: datetime
+    mileage_km: float
+    radius_m: float | None
+    note: str | None
+
+
+class Reason(BaseModel):
+    code: str
+    status: Status
+    message: str
+    data: dict[str, Any]
+
+
+class HealthOut(BaseModel):
+    wheel: str
+    url_key: str
+    trainset: str
+    status: Status
+    reasons: list[Reason]
+    version: int
+    updated_at: datetime | None
+
+
+class FleetHealthOut(BaseModel):
+    count: int
+    counts: dict[str, int]
+    wheels: list[HealthOut]
+
+
+class HistoryOut(BaseModel):
+    wheel: str
+    reprofiling: dict[str, Any] | None
+    orders: list[int]
+    profiles: list[dict[str, Any]]
+    recordings: list[dict[str, Any]]
+
+
+class KeyIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    role: Literal["reader", "uploader", "planner", "admin"]
+    name: str | None = Field(None, max_length=120)
+
+
+class KeyOut(BaseModel):
+    id: int
+    role: str
+    name: str | None
+    created_at: datetime
+    revoked_at: datetime | None
+    token: str | None = Field(None, description="shown once, at creation")

@@ -1,0 +1,1 @@
+"""Use cases: ingestion, health, keys, statistics (routes call these; they call repositories)."""

@@ -1,0 +1,117 @@
+"""Correlation statistics over stored data (numbers from ``wheelpoly_core.statistics``).
+
+- ``acceleration_vs_roughness``: each axle-box recording paired with the profile of the same
+  wheel nearest in mileage since re-profiling (``pair_by_mileage``); x = the profile's level
+  of *order* [dB re 1 µm] (or its band maximum when no order is given), y = the recording's
+  peak RMS (99.85 % value of the 2 s moving RMS) [g].
+- ``left_vs_right``: latest profile of each wheel; x = left wheel's level, y = right's,
+  across axles (``left_right``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from app.db.models import AxleboxRecording, Profile, Wheel
+from wheelpoly_core import statistics as st
+
+
+def _level(p: Profile, order: int | None) -> float | None:
+    if order is None:
+        return p.band_max_level_db
+    for o in (p.analysis or {}).get("orders", []):
+        if o.get("order") == order:
+            return o.get("level_db")
+    return None
+
+
+def _pos(w: Wheel) -> dict[str, Any]:
+    return {"trainset": w.trainset, "car": w.car, "axle": w.axle, "side": w.side}
+
+
+def acceleration_vs_roughness(
+    session: Session, *, order: int | None, trainset: str | None, tolerance_km: float
+) -> dict[str, Any]:
+    q_p = select(Profile, Wheel).join(Wheel, Profile.wheel_id == Wheel.id)
+    q_r = select(AxleboxRecording, Wheel).join(Wheel, AxleboxRecording.wheel_id == Wheel.id)
+    if trainset:
+        q_p = q_p.where(Wheel.trainset == trainset)
+        q_r = q_r.where(Wheel.trainset == trainset)
+    profiles = []
+    for p, w in session.execute(q_p):
+        x = _level(p, order)
+        if x is not None:
+            profiles.append(
+                _pos(w)
+                | {
+                    "mileage_km": p.mileage_km,
+                    "mileage_since_reprofiling_km": p.mileage_since_reprofiling_km,
+                    "id": p.id,
+                    "x": x,
+                    "key": w.key,
+                }
+            )
+    recordings = [
+        _pos(w)
+        | {
+            "mileage_km": r.mileage_km,
+            "mileage_since_reprofiling_km": r.mileage_since_reprofiling_km,
+            "id": r.id,
+            "y": r.rms_p99_85_g,
+        }
+        for r, w in session.execute(q_r)
+        if r.rms_p99_85_g is not None
+    ]
+    pairs = st.pair_by_mileage(recordings, profiles, tolerance_km=tolerance_km)
+    xs = [pr.profile["x"] for pr in pairs]
+    ys = [pr.recording["y"] for pr in pairs]
+    corr = st.correlate(xs, ys)
+    return {
+        "kind": "acceleration_vs_roughness",
+        "order": order,
+        "x": f"level of order {order} [dB re 1 µm]" if order else "band maximum level [dB]",
+        "y": "axle-box peak RMS, 99.85 % of the 2 s moving RMS [g]",
+        "tolerance_km": tolerance_km,
+        "correlation": corr.to_dict(),
+        "pairs": [
+            {
+                "wheel": pr.profile["key"],
+                "profile_id": pr.profile["id"],
+                "recording_id": pr.recording["id"],
+                "x": pr.profile["x"],
+                "y": pr.recording["y"],
+                "delta_km": pr.delta_km,
+            }
+            for pr in pairs
+        ],
+    }
+
+
+def left_vs_right(session: Session, *, order: int | None, trainset: str | None) -> dict[str, Any]:
+    q = select(Profile, Wheel).join(Wheel, Profile.wheel_id == Wheel.id)
+    if trainset:
+        q = q.where(Wheel.trainset == trainset)
+    latest: dict[int, tuple[Profile, Wheel]] = {}
+    for p, w in session.execute(q):
+        cur = latest.get(w.id)
+        if cur is None or (p.mileage_km, p.id) > (cur[0].mileage_km, cur[0].id):
+            latest[w.id] = (p, w)
+    levels = {}
+    for p, w in latest.values():
+        lv = {
+            int(o["order"]): float(o["level_db"])
+            for o in (p.analysis or {}).get("orders", [])
+            if o.get("level_db") is not None
+        }
+        levels[(w.trainset, str(w.car), str(w.axle), w.side)] = lv
+    result = st.left_right(levels, orders=None if order is None else [order])
+    return {
+        "kind": "left_vs_right",
+        "order": order,
+        "x": "left wheel level [dB re 1 µm]",
+        "y": "right wheel level [dB re 1 µm]",
+        "correlations": [{"order": n} | c.to_dict() for n, c in sorted(result.items())],
+    }

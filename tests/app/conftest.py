@@ -1,0 +1,102 @@
+"""Fixtures of the service tests: a database built by the real migrations (a temp SQLite
+file, or PostgreSQL when ``WHEELPOLY_TEST_DATABASE_URL`` is set — a unique schema per
+session, dropped at the end), the app, a client, API keys per role.
+
+Every test in tests/app is marked ``db`` (it runs again on PostgreSQL in scripts/test).
+Tables are emptied after each test.
+"""
+
+from __future__ import annotations
+
+import os
+import uuid
+from pathlib import Path
+
+import pytest
+from sqlalchemy import create_engine, text
+from sqlalchemy.engine import make_url
+
+from app.core.config import Settings
+
+HERE = Path(__file__).parent
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if Path(str(item.fspath)).resolve().is_relative_to(HERE.resolve()):
+            item.add_marker(pytest.mark.db)
+
+
+@pytest.fixture(scope="session")
+def db_url(tmp_path_factory) -> str:
+    pg = os.environ.get("WHEELPOLY_TEST_DATABASE_URL")
+    if not pg:
+        path = tmp_path_factory.mktemp("db") / "test.db"
+        url = f"sqlite:///{path}"
+        from app.db.migrate import upgrade
+
+        upgrade(url)
+        yield url
+        return
+    schema = f"wp_test_{uuid.uuid4().hex[:12]}"
+    admin = create_engine(pg, isolation_level="AUTOCOMMIT")
+    with admin.connect() as conn:
+        conn.execute(text(f'CREATE SCHEMA "{schema}"'))
+    url = make_url(pg).update_query_dict({"options": f"-csearch_path={schema}"})
+    url_s = url.render_as_string(hide_password=False)
+    from app.db.migrate import upgrade
+
+    upgrade(url_s)
+    try:
+        yield url_s
+    finally:
+        with admin.connect() as conn:
+            conn.execute(text(f'DROP SCHEMA "{schema}" CASCADE'))
+        admin.dispose()
+
+
+@pytest.fixture
+def settings(db_url, tmp_path) -> Settings:
+    return Settings(database_url=db_url, data_dir=tmp_path / "data", max_upload_bytes=2_000_000)
+
+
+def _empty_tables(engine) -> None:
+    from app.db.base import Base
+
+    with engine.begin() as conn:
+        for table in reversed(Base.metadata.sorted_tables):
+            conn.execute(table.delete())
+
+
+@pytest.fixture
+def app(settings):
+    from app.main import create_app
+
+    application = create_app(settings)
+    yield application
+    _empty_tables(application.state.engine)
+    application.state.engine.dispose()
+
+
+@pytest.fixture
+def client(app):
+    from fastapi.testclient import TestClient
+
+    with TestClient(app) as c:
+        yield c
+
+
+@pytest.fixture
+def keys(app, client) -> dict[str, str]:
+    from app.services.keys import create_key
+
+    with app.state.sessionmaker() as session:
+        return {r: create_key(session, r) for r in ("reader", "uploader", "planner", "admin")}
+
+
+@pytest.fixture
+def auth(keys):
+    def _headers(role: str) -> dict[str, str]:
+        return {"X-API-Key": keys[role]}
+
+    return _headers

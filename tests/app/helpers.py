@@ -1,0 +1,57 @@
+"""Synthetic measurements for the service tests (numpy; no shared data)."""
+
+from __future__ import annotations
+
+import io
+import math
+
+import numpy as np
+
+RADIUS_M = 0.43
+N = 1024
+
+
+def profile_csv(
+    order: int = 20, amplitude_um: float = 10.0, *, radius_m: float = RADIUS_M, n: int = N,
+    seed: int | None = None, extra: float = 0.0,
+) -> bytes:  # fmt: skip
+    """One revolution (circumference 2πR) with a sine of *order*, as the contract's CSV.
+
+    r(x) = a·sin(2π·order·x/C) (+ a small seeded noise when *seed* is given, so different
+    seeds give different content), x = k·C/n.
+    """
+    c_mm = 2 * math.pi * radius_m * 1e3
+    x = np.arange(n) * c_mm / n
+    r = amplitude_um * np.sin(2 * np.pi * order * x / c_mm) + extra
+    if seed is not None:
+        r = r + np.random.default_rng(seed).normal(0, 0.05, n)
+    lines = ["position_mm,radius_deviation_um"] + [
+        f"{float(a)!r},{float(b)!r}" for a, b in zip(x, r)
+    ]
+    return ("\n".join(lines) + "\n").encode()
+
+
+def recording_csv(rms_g: float = 5.0, *, fs: float = 2000.0, seconds: float = 6.0,
+                  speed_kmh: float = 200.0, seed: int = 0) -> bytes:  # fmt: skip
+    """A sine of RMS *rms_g* [g] at 150 Hz (plus 1 % noise): every 2 s window's RMS ≈ rms_g."""
+    t = np.arange(int(fs * seconds)) / fs
+    a = rms_g * math.sqrt(2) * np.sin(2 * np.pi * 150.0 * t)
+    a = a + np.random.default_rng(seed).normal(0, 0.01 * rms_g, t.size)
+    buf = io.StringIO()
+    buf.write("time_s,accel_g,speed_kmh\n")
+    for ti, ai in zip(t, a):
+        buf.write(f"{float(ti)!r},{float(ai)!r},{float(speed_kmh)!r}\n")
+    return buf.getvalue().encode()
+
+
+def form(trainset="CR400-0101", car=1, axle=4, side="L", measured_at="2026-12-01T08:00:00Z",
+         mileage_km=12000.0, **extra) -> dict[str, str]:  # fmt: skip
+    d = {"trainset": trainset, "car": str(car), "axle": str(axle), "side": side,
+         "measured_at": measured_at, "mileage_km": str(mileage_km)}  # fmt: skip
+    d.update({k: str(v) for k, v in extra.items()})
+    return d
+
+
+def level_db(amplitude_um: float) -> float:
+    """Order level of a sine of amplitude a: 20·log10(a/√2 / 1 µm) (analytics.md)."""
+    return 20 * math.log10(amplitude_um / math.sqrt(2))
