@@ -222,7 +222,10 @@ def analyze_profile(
     band = tuple(band) if band is not None else (min(2, max_order), max_order)
     if len(band) != 2 or not 1 <= band[0] <= band[1] <= max_order:
         raise InvalidParameter(f"band {band} must satisfy 1 ≤ low ≤ high ≤ max_order", field="band")
-    check = profiles.revolution_coverage(profile, radius_m, tolerance=revolution_tolerance)
+    ref_radius = radius_m
+    if ref_radius is None and circumference_mm is not None:
+        ref_radius = float(circumference_mm) / (2e3 * np.pi)  # the given C is the reference
+    check = profiles.revolution_coverage(profile, ref_radius, tolerance=revolution_tolerance)
     warnings: list[str] = []
     if check.status in ("partial", "over") and not allow_partial:
         profiles.require_full_revolution(check)

@@ -176,7 +176,7 @@ def band_centres_mm(longest_mm: float, shortest_mm: float) -> tuple[np.ndarray, 
     m_lo = int(np.ceil(10 * np.log10(shortest_mm) - 1e-9))
     m = np.arange(m_hi, m_lo - 1, -1)
     exact = 10.0 ** (m / 10.0)
-    nominal = np.array([_NOMINAL[k % 10] * 10.0 ** (k // 10 - 1) for k in m])
+    nominal = np.array([float(f"{_NOMINAL[k % 10] * 10.0 ** (k // 10 - 1):.4g}") for k in m])
     return exact, nominal
 
 
