@@ -1,3 +1,142 @@
-"""CLI commands: service (see app.cli)."""
+"""CLI commands of the service: ``serve [--demo]``, ``db upgrade``, ``keys create``.
+
+Settings come from the environment (``WHEELPOLY_*``, see app.core.config); options here
+override the data directory, host and port.
+"""
 
 from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from app.cli._root import cli, db_app, fail, keys_app
+
+ROLES = ("reader", "uploader", "planner", "admin")
+
+
+def _settings(data_dir: Path | None = None, database_url: str | None = None, **overrides):
+    from pydantic import ValidationError
+
+    from app.core.config import Settings
+
+    kw = dict(overrides)
+    if data_dir is not None:
+        kw["data_dir"] = data_dir
+    if database_url is not None:
+        kw["database_url"] = database_url
+    try:
+        return Settings(**kw)
+    except ValidationError as exc:
+        fail("invalid settings: " + "; ".join(e["msg"] for e in exc.errors()))
+
+
+def _fresh_sqlite(path: Path) -> None:
+    for suffix in ("", "-wal", "-shm"):
+        p = Path(str(path) + suffix)
+        if p.exists():
+            p.unlink()
+
+
+@cli.command()
+def serve(
+    demo: Annotated[
+        bool, typer.Option(help="Load the demo fleet into a fresh SQLite file.")
+    ] = False,
+    host: Annotated[str, typer.Option(help="Interface to listen on.")] = "127.0.0.1",
+    port: Annotated[int, typer.Option(help="TCP port.")] = 8000,
+    data_dir: Annotated[
+        Path | None, typer.Option(help="Data directory (default WHEELPOLY_DATA_DIR).")
+    ] = None,
+) -> None:
+    """Serve the HTTP API (and the dashboard at /dashboard)."""
+    import uvicorn
+
+    from app.main import create_app
+
+    if not (0 < port < 65536):
+        fail(f"--port {port}: not a TCP port")
+    if demo:
+        base = _settings(data_dir)
+        base.data_dir.mkdir(parents=True, exist_ok=True)
+        db = (base.data_dir / "demo.db").resolve()
+        _fresh_sqlite(db)
+        settings = _settings(base.data_dir, f"sqlite:///{db}")
+    else:
+        settings = _settings(data_dir)
+    app = create_app(settings)
+    if demo:
+        from app.db.migrate import upgrade
+        from app.services.keys import create_key
+
+        upgrade(settings.effective_database_url)
+        with app.state.sessionmaker() as session:
+            keys = {r: create_key(session, r, name=f"demo {r}") for r in ROLES[:3]}
+        for role, token in keys.items():
+            print(f"{role} key: {token}", flush=True)
+        try:
+            from app.demo import load_demo
+        except ImportError as exc:  # pragma: no cover - the demo module is another's work
+            fail(f"the demo fleet is not available: {exc}")
+        print("loading the demo fleet ...", file=sys.stderr, flush=True)
+        counts = load_demo(app.state.sessionmaker, settings)
+        print(f"demo fleet loaded: {counts}", file=sys.stderr, flush=True)
+        shown = "127.0.0.1" if host in ("0.0.0.0", "::") else host
+        print(f"dashboard: http://{shown}:{port}/dashboard?key={keys['reader']}", flush=True)
+    uvicorn.run(app, host=host, port=port, log_level="info")
+
+
+@db_app.command("upgrade")
+def db_upgrade(
+    database_url: Annotated[
+        str | None, typer.Option(help="Database URL (default WHEELPOLY_DATABASE_URL).")
+    ] = None,
+    data_dir: Annotated[Path | None, typer.Option(help="Data directory.")] = None,
+) -> None:
+    """Migrate the database to the latest schema (alembic upgrade head)."""
+    from app.db.migrate import current_revision, upgrade
+    from app.db.session import make_engine
+
+    settings = _settings(data_dir, database_url)
+    if settings.database_url is None:
+        settings.data_dir.mkdir(parents=True, exist_ok=True)
+    url = settings.effective_database_url
+    try:
+        upgrade(url)
+        engine = make_engine(url)
+        rev = current_revision(engine)
+        engine.dispose()
+    except Exception as exc:
+        fail(f"migration failed: {type(exc).__name__}: {exc}".splitlines()[0])
+    print(f"database at revision {rev}")
+
+
+@keys_app.command("create")
+def keys_create(
+    role: Annotated[str, typer.Option(help="reader, uploader, planner or admin.")],
+    name: Annotated[str | None, typer.Option(help="A label for the key.")] = None,
+    database_url: Annotated[str | None, typer.Option(help="Database URL.")] = None,
+    data_dir: Annotated[Path | None, typer.Option(help="Data directory.")] = None,
+) -> None:
+    """Create an API key and print it (it is stored hashed and cannot be shown again)."""
+    if role not in ROLES:
+        fail(f"--role {role!r}: use one of {', '.join(ROLES)}")
+    from app.db.migrate import upgrade
+    from app.db.session import make_engine, make_sessionmaker
+    from app.services.keys import create_key
+
+    settings = _settings(data_dir, database_url)
+    if settings.database_url is None:
+        settings.data_dir.mkdir(parents=True, exist_ok=True)
+    url = settings.effective_database_url
+    try:
+        upgrade(url)
+        engine = make_engine(url)
+        with make_sessionmaker(engine)() as session:
+            token = create_key(session, role, name=name)
+        engine.dispose()
+    except Exception as exc:
+        fail(f"could not create the key: {type(exc).__name__}: {exc}".splitlines()[0])
+    print(token)

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from datetime import datetime
+from datetime import UTC, datetime
 from typing import Any
 
 import numpy as np
@@ -240,7 +240,7 @@ def ingest_profile(
     source_format = fmt or _sniff_profile_format(data, filename)
     record = Profile(
         wheel=wheel,
-        measured_at=meta.measured_at,
+        measured_at=meta.measured_at.astimezone(UTC),
         mileage_km=meta.mileage_km,
         mileage_since_reprofiling_km=_since(session, wheel, meta.mileage_km),
         device=meta.device or _str_or_none(prof.metadata.get("device")),
@@ -382,7 +382,7 @@ def ingest_parsed_recording(
     _lock_wheel(session, wheel)
     record = AxleboxRecording(
         wheel=wheel,
-        recorded_at=meta.measured_at,
+        recorded_at=meta.measured_at.astimezone(UTC),
         mileage_km=meta.mileage_km,
         mileage_since_reprofiling_km=_since(session, wheel, meta.mileage_km),
         device=meta.device or _str_or_none(rec.metadata.get("device")),

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from datetime import datetime
+from datetime import UTC, datetime
 
 from sqlalchemy.orm import Session
 
@@ -49,7 +49,11 @@ def add_reprofiling(
     begin_write(session)
     wheel = repo.get_or_create_wheel(session, pos)
     rp = Reprofiling(
-        wheel_id=wheel.id, done_at=done_at, mileage_km=mileage_km, radius_m=radius_m, note=note
+        wheel_id=wheel.id,
+        done_at=done_at.astimezone(UTC),
+        mileage_km=mileage_km,
+        radius_m=radius_m,
+        note=note,
     )
     session.add(rp)
     if radius_m is not None:

@@ -26,7 +26,7 @@ def profile_csv(
     if seed is not None:
         r = r + np.random.default_rng(seed).normal(0, 0.05, n)
     lines = ["position_mm,radius_deviation_um"] + [
-        f"{float(a)!r},{float(b)!r}" for a, b in zip(x, r)
+        f"{float(a)!r},{float(b)!r}" for a, b in zip(x, r, strict=True)
     ]
     return ("\n".join(lines) + "\n").encode()
 
@@ -39,7 +39,7 @@ def recording_csv(rms_g: float = 5.0, *, fs: float = 2000.0, seconds: float = 6.
     a = a + np.random.default_rng(seed).normal(0, 0.01 * rms_g, t.size)
     buf = io.StringIO()
     buf.write("time_s,accel_g,speed_kmh\n")
-    for ti, ai in zip(t, a):
+    for ti, ai in zip(t, a, strict=True):
         buf.write(f"{float(ti)!r},{float(ai)!r},{float(speed_kmh)!r}\n")
     return buf.getvalue().encode()
 
