@@ -33,7 +33,7 @@ gives a moving RMS of about 5 g just after turning and about 40–50 g on the wo
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Collection, Iterator
 from dataclasses import dataclass, field
 from datetime import UTC, datetime, timedelta
 from typing import Any
@@ -357,6 +357,7 @@ def load_demo(
     seed: int = DEFAULT_SEED,
     profile_format: str = "dat",
     with_recordings: bool = True,
+    wheels: Collection[str] | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> dict[str, int]:
     """Load the demo fleet into the database through the ingestion service.
@@ -378,24 +379,29 @@ def load_demo(
         Upload format of the profiles (the device export by default).
     with_recordings : bool
         Also load the axle-box recordings.
+    wheels : collection of str, optional
+        Load only the wheels with these keys (``CR400-0101/7/3/R``; default: all 64).
     progress : callable, optional
         Called with a short message after each wheel.
 
     Returns
     -------
     dict
-        Counts: ``wheels``, ``profiles`` and ``recordings`` created, ``unchanged`` uploads.
+        Counts: ``wheels`` seen; ``reprofilings``, ``profiles`` and ``recordings`` created;
+        ``unchanged`` uploads (already stored).
     """
     from app.services.ingest import UploadMeta, ingest_profile, ingest_recording
 
     model = fleet_model(seed)
-    counts = {"wheels": 0, "profiles": 0, "recordings": 0, "unchanged": 0}
+    counts = {"wheels": 0, "reprofilings": 0, "profiles": 0, "recordings": 0, "unchanged": 0}
     recordings: dict[int, list[tuple[int, float]]] = {}
     for spec, j, m in model.recordings():
         recordings.setdefault(spec.index, []).append((j, m))
     for spec in model.wheels:
-        _ensure_reprofiling(session_factory, model, spec)
+        if wheels is not None and spec.key not in wheels:
+            continue
         counts["wheels"] += 1
+        counts["reprofilings"] += _ensure_reprofiling(session_factory, settings, model, spec)
         for j, mileage in enumerate(model.mileages_km):
             x, r = profile_samples(model, spec, j)
             data = profile_bytes(x, r, profile_format, profile_metadata(model, spec, j))
@@ -438,6 +444,26 @@ def load_demo(
     return counts
 
 
-def _ensure_reprofiling(session_factory: Callable[[], Any], model: FleetModel, spec: WheelSpec):
-    """Create the wheel (if new) and record its last re-profiling (once)."""
-    raise NotImplementedError  # filled in once the wheel service lands
+def _ensure_reprofiling(
+    session_factory: Callable[[], Any], settings: Any, model: FleetModel, spec: WheelSpec
+) -> bool:
+    """Create the wheel (if new) and record its last re-profiling, once; True if recorded."""
+    from app.db import repositories as repo
+    from app.services.wheels import add_reprofiling
+
+    with session_factory() as session:
+        wheel = repo.get_wheel_by_key(session, spec.key)
+        if wheel is not None:
+            last = repo.last_reprofiling(session, wheel.id)
+            if last is not None and last.mileage_km == model.reprofiling_odometer_km:
+                return False
+        add_reprofiling(
+            session,
+            settings,
+            spec.key,
+            done_at=model.reprofiled_at,
+            mileage_km=model.reprofiling_odometer_km,
+            radius_m=spec.radius_m,
+            note="demo fleet: turned on the underfloor lathe",
+        )
+    return True

@@ -63,10 +63,11 @@ def decimate_minmax(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Reduce a long trace to at most ``max_points`` points keeping each bucket's extremes.
 
-    The series is cut into ``max_points // 2`` contiguous buckets of (nearly) equal sample
-    count; from each bucket the samples holding the minimum and the maximum of ``y`` are kept,
-    in their original order. Peaks therefore survive (a plain stride would drop them), the
-    global minimum and maximum are always kept, and ``x`` stays in its original order.
+    The series is cut into at most ``max_points // 2`` contiguous buckets of
+    ``ceil(n / (max_points // 2))`` samples; from each bucket the samples holding the minimum
+    and the maximum of ``y`` are kept, in their original order. Peaks therefore survive (a
+    plain stride would drop them), the global minimum and maximum are always kept, and ``x``
+    stays in its original order.
 
     Parameters
     ----------
@@ -90,19 +91,20 @@ def decimate_minmax(
     if n <= max_points:
         return x, y
     n_buckets = max_points // 2
-    edges = np.linspace(0, n, n_buckets + 1).astype(np.int64)
-    starts = edges[:-1]
-    # argmin / argmax per bucket via reduceat on a finite copy (NaN would poison the extremes)
-    yf = np.where(np.isfinite(y), y, np.nan)
-    idx = []
-    for lo, hi in zip(starts, edges[1:], strict=True):
-        seg = yf[lo:hi]
-        if seg.size == 0 or np.all(np.isnan(seg)):
-            continue
-        i_min = lo + int(np.nanargmin(seg))
-        i_max = lo + int(np.nanargmax(seg))
-        idx.extend(sorted({i_min, i_max}))
-    keep = np.asarray(idx, dtype=np.int64)
+    size = -(-n // n_buckets)  # ceil: every bucket but the last holds `size` samples
+    n_rows = -(-n // size)
+    padded = np.full(n_rows * size, np.nan)
+    padded[:n] = y
+    padded[~np.isfinite(padded)] = np.nan
+    rows = padded.reshape(n_rows, size)
+    valid = ~np.all(np.isnan(rows), axis=1)
+    i_min = np.argmin(np.where(np.isnan(rows), np.inf, rows), axis=1)
+    i_max = np.argmax(np.where(np.isnan(rows), -np.inf, rows), axis=1)
+    base = np.arange(n_rows) * size
+    lo = (base + np.minimum(i_min, i_max))[valid]
+    hi = (base + np.maximum(i_min, i_max))[valid]
+    keep = np.column_stack([lo, hi]).ravel()
+    keep = keep[np.concatenate(([True], np.diff(keep) != 0))]  # min == max: keep once
     return x[keep], y[keep]
 
 

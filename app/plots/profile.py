@@ -255,8 +255,9 @@ def polar(
         th, rr = decimate_minmax(theta, values, max_points)
         fig.add_trace(
             go.Scatterpolar(
-                theta=np.append(th, th[0]),
-                r=np.append(rr, rr[0]),
+                # float32 halves the JSON; 7 significant digits are ample for µm and degrees
+                theta=np.append(th, th[0]).astype(np.float32),
+                r=np.append(rr, rr[0]).astype(np.float32),
                 mode="lines",
                 name=name,
                 line={"color": colour, "width": 1.5},
@@ -308,7 +309,11 @@ def growth(
     has_accel = accel_peak_rms is not None and len(accel_peak_rms) > 0
     if has_accel:
         layout["yaxis2"] = axis(
-            f"axle-box peak RMS [{accel_unit}]", overlaying="y", side="right", showgrid=False
+            f"axle-box peak RMS [{accel_unit}]",
+            overlaying="y",
+            side="right",
+            showgrid=False,
+            rangemode="tozero",
         )
         layout["margin"] = dict(layout["margin"], r=60)
     fig = go.Figure(layout=layout)

@@ -113,8 +113,13 @@
     return [];
   }
 
-  function urlKey(w) {
-    return w.url_key || [w.trainset, w.car, w.axle, w.side].join(".");
+  // A wheel's key ("CR400-0101/1/4/L") and its path form ("CR400-0101.1.4.L").
+  function wheelKey(w) { return w.wheel || w.key || ""; }
+  function urlKey(w) { return w.url_key || wheelKey(w).split("/").join("."); }
+  function position(w) {
+    var p = wheelKey(w).split("/");
+    return { trainset: w.trainset || p[0], car: w.car != null ? w.car : p[1],
+             axle: w.axle != null ? w.axle : p[2], side: w.side || p[3] };
   }
 
   function badge(status) {
@@ -148,20 +153,21 @@
       var wheels = items(body, "wheels");
       var tbody = document.querySelector("#fleet-table tbody");
       var rows = wheels.map(function (w) {
-        if (w.trainset && !knownTrainsets[w.trainset]) {
-          knownTrainsets[w.trainset] = true;
-          selTrainset.appendChild(el("option", { value: w.trainset, text: w.trainset }));
+        var pos = position(w);
+        if (pos.trainset && !knownTrainsets[pos.trainset]) {
+          knownTrainsets[pos.trainset] = true;
+          selTrainset.appendChild(el("option", { value: pos.trainset, text: pos.trainset }));
         }
         var reason = worstReason(w.reasons);
         var link = el("a", { href: "/dashboard/wheels/" + encodeURIComponent(urlKey(w)),
-                             text: w.key || urlKey(w) });
-        var tr = el("tr", { "class": "status-" + w.status, "data-key": w.key || urlKey(w),
+                             text: wheelKey(w) });
+        var tr = el("tr", { "class": "status-" + w.status, "data-key": wheelKey(w),
                             "data-status": w.status }, [
           el("td", {}, [link]),
-          el("td", { text: w.trainset }),
-          el("td", { text: w.car }),
-          el("td", { text: w.axle }),
-          el("td", { text: w.side }),
+          el("td", { text: pos.trainset }),
+          el("td", { text: pos.car }),
+          el("td", { text: pos.axle }),
+          el("td", { text: pos.side }),
           el("td", {}, [badge(w.status)]),
           el("td", { text: reason ? reason.message : "" }),
           el("td", { text: (w.updated_at || "").replace("T", " ").slice(0, 19) }),
@@ -251,7 +257,7 @@
         var b = $("wheel-status");
         b.className = "badge status-" + h.status;
         text(b, h.status);
-        if (h.key) text($("wheel-key"), h.key);
+        if (wheelKey(h)) text($("wheel-key"), wheelKey(h));
         var ul = $("reasons");
         ul.replaceChildren.apply(ul, (h.reasons || []).map(function (r) {
           return el("li", {}, [badge(r.status), document.createTextNode(" " + r.message)]);

@@ -1,0 +1,378 @@
+"""Figures as plotly JSON under each resource (role: reader).
+
+- ``GET /api/v1/profiles/{id}/figures/order-spectrum`` — order levels of the stored analysis,
+  with the operator band and limits;
+- ``GET /api/v1/profiles/{id}/figures/third-octave`` — one-third-octave band levels with the
+  ISO 3095 reference curve;
+- ``GET /api/v1/profiles/{id}/figures/polar`` — the closure-corrected profile around the
+  wheel and its reconstruction from the operator band's orders;
+- ``GET /api/v1/wheels/{key}/figures/growth`` — order levels (and axle-box peak RMS) versus
+  mileage since re-profiling;
+- ``GET /api/v1/axlebox-recordings/{id}/figures/moving-rms`` and ``.../spectrum``.
+
+Numbers come from the stored analysis where it holds them (levels, peaks, RMS summary);
+arrays the analysis does not store (the profile at N angles, the moving-RMS series, the
+averaged spectrum) are recomputed from the stored lossless samples with the same functions
+and parameters. Handlers are plain ``def`` so the CPU work runs in the thread pool. Figures
+are immutable for a stored record: they carry a strong ETag and ``Cache-Control: private``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from typing import Annotated
+
+from fastapi import APIRouter, Query, Request, Response
+
+from app import plots
+from app.api.deps import Reader, SessionDep, SettingsDep, WheelDep
+from app.core.errors import Problem, field_error
+from app.db import repositories as repo
+from app.db.models import AxleboxRecording, Profile
+
+router = APIRouter(prefix="/api/v1", tags=["figures"], dependencies=[Reader])
+
+FIGURE_RESPONSES = {
+    200: {
+        "description": "A plotly figure (``data`` and ``layout``); arrays may be base64 "
+        "typed arrays ``{dtype, bdata}`` as plotly ≥ 6 writes them.",
+        "content": {"application/json": {"schema": {"type": "object"}}},
+    },
+    304: {"description": "Not modified (If-None-Match matched the ETag)"},
+    404: {"description": "No such resource", "content": {"application/problem+json": {}}},
+}
+MaxPoints = Annotated[
+    int, Query(ge=100, le=100_000, description="Cap on the points per trace (decimation)")
+]
+#: Recompute-derived figures change only with the code that draws them.
+FIGURE_VERSION = "1"
+
+
+def _etag(tag_parts: tuple) -> str:
+    return '"' + hashlib.sha256(repr((FIGURE_VERSION, *tag_parts)).encode()).hexdigest()[:20] + '"'
+
+
+def _headers(etag: str) -> dict[str, str]:
+    return {"ETag": etag, "Cache-Control": "private, max-age=60"}
+
+
+def _not_modified(request: Request, tag_parts: tuple) -> Response | None:
+    """A 304 when the client holds this figure already (checked before any recomputation)."""
+    etag = _etag(tag_parts)
+    if request.headers.get("if-none-match") == etag:
+        return Response(status_code=304, headers=_headers(etag))
+    return None
+
+
+def _figure_response(fig, tag_parts: tuple) -> Response:
+    return Response(
+        plots.to_json(fig), media_type="application/json", headers=_headers(_etag(tag_parts))
+    )
+
+
+def _profile(session, profile_id: int) -> Profile:
+    p = repo.get_profile(session, profile_id)
+    if p is None:
+        raise Problem(
+            404, f"no profile {profile_id}", errors=[field_error("profile_id", "unknown")]
+        )
+    return p
+
+
+def _recording(session, recording_id: int) -> AxleboxRecording:
+    r = repo.get_recording(session, recording_id)
+    if r is None:
+        raise Problem(
+            404,
+            f"no axle-box recording {recording_id}",
+            errors=[field_error("recording_id", "unknown")],
+        )
+    return r
+
+
+def _title(p_or_r, what: str) -> str:
+    wheel = p_or_r.wheel.key if p_or_r.wheel is not None else "?"
+    return f"{what} · {wheel} · {p_or_r.mileage_km:,.0f} km"
+
+
+@router.get("/profiles/{profile_id}/figures/order-spectrum", responses=FIGURE_RESPONSES)
+def order_spectrum_figure(
+    profile_id: int, request: Request, session: SessionDep, settings: SettingsDep
+) -> Response:
+    """Order spectrum (levels in dB re 1 µm) of a stored profile, with the operator limits."""
+    p = _profile(session, profile_id)
+    a = p.analysis or {}
+    band = (settings.order_band_low, settings.order_band_high)
+    tag = (
+        p.content_hash,
+        "order",
+        band,
+        settings.order_level_watch_db,
+        settings.order_level_alarm_db,
+    )
+    if (cached := _not_modified(request, tag)) is not None:
+        return cached
+    if not a.get("orders"):
+        raise Problem(
+            404,
+            f"profile {profile_id} has no order spectrum",
+            errors=[field_error("orders", "not computed for this profile")],
+        )
+    fig = plots.order_spectrum(
+        a.get("orders") or [],
+        dominant_order=a.get("dominant_order"),
+        band=band,
+        watch_db=settings.order_level_watch_db,
+        alarm_db=settings.order_level_alarm_db,
+        title=_title(p, "Order spectrum"),
+    )
+    return _figure_response(fig, tag)
+
+
+@router.get("/profiles/{profile_id}/figures/third-octave", responses=FIGURE_RESPONSES)
+def third_octave_figure(profile_id: int, request: Request, session: SessionDep) -> Response:
+    """One-third-octave wavelength spectrum with the ISO 3095 limit curve."""
+    from wheelpoly_core.standards import iso3095
+
+    p = _profile(session, profile_id)
+    tag = (p.content_hash, "third-octave")
+    if (cached := _not_modified(request, tag)) is not None:
+        return cached
+    bands = (p.analysis or {}).get("third_octave") or []
+    if not bands:
+        raise Problem(
+            404,
+            f"profile {profile_id} has no one-third-octave spectrum (partial revolution?)",
+            errors=[field_error("third_octave", "not computed for this profile")],
+        )
+    fig = plots.third_octave(
+        bands, reference=iso3095.limit_curve(), title=_title(p, "One-third-octave spectrum")
+    )
+    return _figure_response(fig, tag)
+
+
+@router.get("/profiles/{profile_id}/figures/polar", responses=FIGURE_RESPONSES)
+def polar_figure(
+    profile_id: int,
+    request: Request,
+    session: SessionDep,
+    settings: SettingsDep,
+    max_points: MaxPoints = 4000,
+) -> Response:
+    """The closure-corrected profile around the wheel, and the operator band's orders."""
+    import numpy as np
+
+    from wheelpoly_core.analysis import analyze_profile
+
+    p = _profile(session, profile_id)
+    band = (settings.order_band_low, settings.order_band_high)
+    tag = (p.content_hash, "polar", band, max_points)
+    if (cached := _not_modified(request, tag)) is not None:
+        return cached
+    prof = repo.profile_samples(p)
+    a = analyze_profile(prof, radius_m=p.radius_m, allow_partial=True)
+    track = a.tracks[0]
+    n = track.profile_um.size
+    c = a.circumference_mm
+    position = np.arange(n) * (c / n)
+    max_order = track.orders.order.shape[0]
+    rec_orders = [k for k in range(band[0], band[1] + 1) if k <= max_order]
+    fig = plots.polar(
+        position,
+        track.profile_um,
+        circumference_mm=c,
+        reconstruction_um=a.reconstruct(rec_orders) if rec_orders else None,
+        reconstruction_name=f"orders {band[0]}–{band[1]}",
+        max_points=max_points,
+        title=_title(p, "Profile"),
+    )
+    return _figure_response(fig, tag)
+
+
+def _parse_orders(text: str | None) -> list[int] | None:
+    if not text:
+        return None
+    try:
+        out = [int(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise Problem(
+            422,
+            "orders: a comma-separated list of integers",
+            errors=[field_error("orders", "not integers")],
+        ) from None
+    if not out or len(out) > 12 or any(not 1 <= k <= 200 for k in out):
+        raise Problem(
+            422,
+            "orders: 1 to 12 orders from 1 to 200",
+            errors=[field_error("orders", "out of range")],
+        )
+    return out
+
+
+@router.get("/wheels/{key}/figures/growth", responses=FIGURE_RESPONSES)
+def growth_figure(
+    wheel: WheelDep,
+    request: Request,
+    session: SessionDep,
+    settings: SettingsDep,
+    orders: Annotated[
+        str | None,
+        Query(
+            description="Comma-separated orders to draw (default: 1, 3 and the band maximum "
+            "of the latest profile)",
+            pattern=r"^[0-9, ]{1,80}$",
+        ),
+    ] = None,
+) -> Response:
+    """Order levels and axle-box peak RMS versus mileage since the last re-profiling."""
+    from app.services.wheels import history
+
+    h = history(session, wheel)
+    wanted = _parse_orders(orders)
+    profiles = h["profiles"]
+    if wanted is None:
+        wanted = [1, 3]
+        latest = max(profiles, key=lambda r: (r["mileage_km"], r["measured_at"]), default=None)
+        if latest is not None and latest.get("band_max_order") is not None:
+            wanted.append(int(latest["band_max_order"]))
+    index = {n: i for i, n in enumerate(h["orders"])}
+    wanted = [n for n in dict.fromkeys(wanted) if n in index or not profiles]
+
+    def x_of(row) -> float:
+        since = row.get("mileage_since_reprofiling_km")
+        return float(row["mileage_km"] if since is None else since)
+
+    levels = {n: [row["levels_db"][index[n]] for row in profiles] for n in wanted if n in index}
+    recs = h["recordings"]
+    tag = (
+        wheel.key,
+        "growth",
+        tuple(r["id"] for r in profiles),
+        tuple(r["id"] for r in recs),
+        None if h.get("reprofiling") is None else h["reprofiling"]["id"],
+        tuple(wanted),
+        settings.order_level_watch_db,
+        settings.order_level_alarm_db,
+    )
+    if (cached := _not_modified(request, tag)) is not None:
+        return cached
+    fig = plots.growth(
+        [x_of(r) for r in profiles],
+        levels,
+        accel_mileage_km=[x_of(r) for r in recs],
+        accel_peak_rms=[r.get("rms_p99_85_g") for r in recs],
+        watch_db=settings.order_level_watch_db,
+        alarm_db=settings.order_level_alarm_db,
+        title=f"Growth since re-profiling · {wheel.key}",
+    )
+    if h.get("reprofiling") is None:
+        fig.update_xaxes(title_text="mileage [km] (no re-profiling recorded)")
+    return _figure_response(fig, tag)
+
+
+def _recording_signal(r: AxleboxRecording):
+    rec = repo.recording_samples(r)
+    return rec, rec.in_unit("g")
+
+
+@router.get("/axlebox-recordings/{recording_id}/figures/moving-rms", responses=FIGURE_RESPONSES)
+def moving_rms_figure(
+    recording_id: int,
+    request: Request,
+    session: SessionDep,
+    settings: SettingsDep,
+    max_points: MaxPoints = 4000,
+) -> Response:
+    """Moving RMS [g] against time, with the peak RMS (99.85 %) and the operator limits."""
+    import numpy as np
+
+    from wheelpoly_core.axlebox import moving_rms
+
+    r = _recording(session, recording_id)
+    summary = (r.analysis or {}).get("moving_rms") or {}
+    window_s = float(summary.get("window_s") or 2.0)
+    hop_s = float(summary.get("hop_s") or window_s / 20)
+    tag = (
+        r.content_hash,
+        "moving-rms",
+        max_points,
+        settings.axlebox_rms_watch_g,
+        settings.axlebox_rms_alarm_g,
+    )
+    if (cached := _not_modified(request, tag)) is not None:
+        return cached
+    rec, x = _recording_signal(r)
+    fs = rec.sample_rate_hz
+    t_all = rec.times()
+    times, values = [], []
+    n_win = round(window_s * fs)
+    hop = max(1, round(hop_s * fs))
+    for a, b in rec.segments():
+        rms = moving_rms(x[a:b], fs, window_s=n_win / fs, hop_s=hop / fs)
+        starts = a + np.arange(rms.size) * hop
+        times.append(t_all[starts] + 0.5 * window_s)
+        values.append(rms)
+    t = np.concatenate(times) if times else np.empty(0)
+    v = np.concatenate(values) if values else np.empty(0)
+    if v.size == 0:
+        raise Problem(
+            404,
+            f"recording {recording_id} is shorter than one {window_s:g} s window",
+            errors=[field_error("acceleration", "no whole window")],
+        )
+    p99 = r.rms_p99_85_g if r.rms_p99_85_g is not None else float(np.percentile(v, 99.85))
+    fig = plots.moving_rms(
+        t,
+        v,
+        unit="g",
+        window_s=window_s,
+        p99_85=p99,
+        watch=settings.axlebox_rms_watch_g,
+        alarm=settings.axlebox_rms_alarm_g,
+        max_points=max_points,
+        title=_title(r, "Moving RMS"),
+    )
+    return _figure_response(fig, tag)
+
+
+@router.get("/axlebox-recordings/{recording_id}/figures/spectrum", responses=FIGURE_RESPONSES)
+def spectrum_figure(
+    recording_id: int,
+    request: Request,
+    session: SessionDep,
+    max_points: MaxPoints = 4000,
+) -> Response:
+    """Averaged amplitude spectrum [g] with the stored peaks labelled by wheel order.
+
+    The spectrum is recomputed (``wheelpoly_core.axlebox.averaged_spectrum``, the window and
+    overlap of the stored analysis) over the stretch the analysis averaged
+    (``stretch_start_s``–``stretch_end_s``); the peaks are the stored ones.
+    """
+    from wheelpoly_core.axlebox import averaged_spectrum
+
+    r = _recording(session, recording_id)
+    stored = r.analysis or {}
+    info = stored.get("spectrum") or {}
+    window_s = float(info.get("window_s") or 2.0)
+    overlap = float(info.get("overlap") if info.get("overlap") is not None else 0.5)
+    tag = (r.content_hash, "spectrum", max_points, window_s, overlap)
+    if (cached := _not_modified(request, tag)) is not None:
+        return cached
+    rec, x = _recording_signal(r)
+    fs = rec.sample_rate_hz
+    t = rec.times()
+    lo, hi = info.get("stretch_start_s"), info.get("stretch_end_s")
+    if lo is not None and hi is not None:
+        sel = (t >= float(lo)) & (t < float(hi) + 0.5 / fs)
+        if sel.sum() >= round(window_s * fs):
+            x = x[sel]
+    f, _psd, amplitude = averaged_spectrum(x, fs, window_s=window_s, overlap=overlap)
+    fig = plots.averaged_spectrum(
+        f,
+        amplitude,
+        peaks=stored.get("peaks") or [],
+        ylabel="amplitude [g, 0-peak]",
+        max_points=max_points,
+        title=_title(r, "Averaged spectrum"),
+    )
+    return _figure_response(fig, tag)

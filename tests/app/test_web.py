@@ -1,0 +1,183 @@
+"""The dashboard: pages, assets (plotly.js from the installed package), and a real browser."""
+
+from __future__ import annotations
+
+import shutil
+import socket
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
+
+
+def test_pages_are_public_html(client):
+    for path in ("/dashboard", "/dashboard/wheels/CR400-0101.1.1.L"):
+        r = client.get(path)
+        assert r.status_code == 200, path
+        assert r.headers["content-type"].startswith("text/html")
+        assert "/dashboard/static/dashboard.js" in r.text
+    assert 'id="fleet-table"' in client.get("/dashboard").text
+    wheel = client.get("/dashboard/wheels/CR400-0101.1.1.L").text
+    assert "/dashboard/static/plotly.min.js" in wheel
+    assert "cdn" not in wheel.lower()
+
+
+def test_plotly_js_is_the_installed_packages_bundle(client):
+    import plotly
+    import plotly.offline
+
+    bundle = Path(plotly.__file__).parent / "package_data" / "plotly.min.js"
+    r = client.get("/dashboard/static/plotly.min.js")
+    assert r.status_code == 200
+    assert r.headers["content-type"].startswith("text/javascript")
+    assert r.content == bundle.read_bytes()
+    # the bundle is the plotly.js version this plotly package writes figures for
+    assert f"plotly.js v{plotly.offline.get_plotlyjs_version()}" in r.text[:200]
+    assert "max-age" in r.headers["cache-control"]
+    again = client.get(
+        "/dashboard/static/plotly.min.js", headers={"If-None-Match": r.headers["etag"]}
+    )
+    assert again.status_code == 304 and again.content == b""
+
+
+def test_assets_allow_list(client):
+    assert client.get("/dashboard/static/dashboard.js").status_code == 200
+    assert (
+        client.get("/dashboard/static/dashboard.css").headers["content-type"].startswith("text/css")
+    )
+    r = client.get("/dashboard/static/routes.py")
+    assert r.status_code == 404
+    assert r.headers["content-type"].startswith("application/problem+json")
+    assert client.get("/dashboard/static/..%2Froutes.py").status_code == 404
+
+
+def test_dashboard_not_in_openapi(client):
+    paths = client.get("/openapi.json").json()["paths"]
+    assert not [p for p in paths if p.startswith("/dashboard")]
+
+
+# --- a real browser ---------------------------------------------------------------------
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture
+def live_server(app, settings):
+    """The app under uvicorn on 127.0.0.1 (a free port), with three demo wheels loaded."""
+    import uvicorn
+
+    from app import demo
+    from app.services.keys import create_key
+
+    port = _free_port()
+    server = uvicorn.Server(
+        uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning", lifespan="on")
+    )
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    deadline = time.monotonic() + 30
+    while not server.started:
+        if time.monotonic() > deadline or not thread.is_alive():
+            pytest.fail("uvicorn did not start within 30 s")
+        time.sleep(0.05)
+    wheels = ("CR400-0101/1/1/L", "CR400-0101/1/1/R", "CR400-0101/6/4/R")
+    demo.load_demo(app.state.sessionmaker, settings, wheels=wheels)
+    with app.state.sessionmaker() as session:
+        key = create_key(session, "reader")
+    try:
+        yield f"http://127.0.0.1:{port}", key, wheels
+    finally:
+        server.should_exit = True
+        thread.join(10)
+
+
+@pytest.mark.browser
+@pytest.mark.slow
+def test_dashboard_in_headless_chromium(live_server, tmp_path):
+    if not Path(CHROMIUM).exists() or shutil.which(CHROMIUM) is None:
+        pytest.skip(f"{CHROMIUM} is absent: install Debian's chromium (scripts/test does)")
+    from playwright.sync_api import sync_playwright
+
+    base, key, wheels = live_server
+    problems: list[str] = []
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        try:
+            page = browser.new_page(viewport={"width": 1400, "height": 1000})
+            page.on(
+                "console",
+                lambda m: (
+                    problems.append(f"console {m.type}: {m.text}") if m.type == "error" else None
+                ),
+            )
+            page.on("pageerror", lambda e: problems.append(f"page error: {e}"))
+            page.goto(f"{base}/dashboard?key={key}")
+            page.wait_for_selector("#fleet-table tbody tr", timeout=20_000)
+            # the key left the address bar and lives in localStorage
+            assert "key=" not in page.url
+            assert page.evaluate("localStorage.getItem('wheelpoly.apiKey')") == key
+            rows = page.locator("#fleet-table tbody tr")
+            assert rows.count() == len(wheels)
+            statuses = dict(
+                zip(
+                    rows.evaluate_all("rs => rs.map(r => r.dataset.key)"),
+                    rows.evaluate_all("rs => rs.map(r => r.dataset.status)"),
+                    strict=True,
+                )
+            )
+            assert set(statuses) == set(wheels)
+            # the 60 mm flat fails EN 15313 (or the operator limits): alarm, drawn red
+            assert statuses["CR400-0101/6/4/R"] == "alarm"
+            bg = page.locator('tr[data-key="CR400-0101/6/4/R"]').evaluate(
+                "r => getComputedStyle(r).backgroundColor"
+            )
+            assert bg == "rgb(255, 235, 238)"  # --alarm-bg
+            badge = page.locator('tr[data-key="CR400-0101/6/4/R"] .badge')
+            assert badge.evaluate("b => getComputedStyle(b).backgroundColor") == "rgb(198, 40, 40)"
+            # filtering by status asks the API again and shows only the alarms
+            page.select_option("#filter-status", "alarm")
+            page.wait_for_function(
+                "document.querySelectorAll('#fleet-table tbody tr').length === "
+                + str(sum(s == "alarm" for s in statuses.values()))
+            )
+            page.screenshot(path=str(tmp_path / "fleet.png"))
+            # the wheel page draws its six figures
+            page.click('a:text("CR400-0101/6/4/R")')
+            page.wait_for_selector("body[data-loaded]", timeout=30_000)
+            assert page.get_attribute("body", "data-loaded") == "true"
+            for fig in (
+                "growth",
+                "order-spectrum",
+                "third-octave",
+                "polar",
+                "moving-rms",
+                "spectrum",
+            ):
+                div = page.locator(f"#fig-{fig}.js-plotly-plot")
+                assert div.count() == 1, fig
+                assert div.locator("svg.main-svg").count() >= 1, fig
+            # the bars of the order spectrum and the WebGL spectrum were actually drawn
+            assert page.locator("#fig-order-spectrum .bars path").count() >= 30
+            assert page.locator("#fig-spectrum canvas").count() >= 1
+            assert page.locator("#reasons li").count() >= 1
+            page.screenshot(path=str(tmp_path / "wheel.png"), full_page=True)
+        finally:
+            browser.close()
+    assert problems == []
