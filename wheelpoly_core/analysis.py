@@ -222,6 +222,14 @@ def analyze_profile(
     band = tuple(band) if band is not None else (min(2, max_order), max_order)
     if len(band) != 2 or not 1 <= band[0] <= band[1] <= max_order:
         raise InvalidParameter(f"band {band} must satisfy 1 ≤ low ≤ high ≤ max_order", field="band")
+    if circumference_mm is not None:
+        c = float(circumference_mm)
+        span = (profile.n_samples + 1) * profile.spacing_mm
+        if not np.isfinite(c) or c <= 0 or c > span:
+            raise InvalidParameter(
+                f"{c:g} mm must be positive and ≤ the record length + Δx ({span:g} mm)",
+                field="circumference_mm",
+            )
     ref_radius = radius_m
     if ref_radius is None and circumference_mm is not None:
         ref_radius = float(circumference_mm) / (2e3 * np.pi)  # the given C is the reference
@@ -244,12 +252,6 @@ def analyze_profile(
     partial = check.status == "partial"
     if circumference_mm is not None:
         c = float(circumference_mm)
-        if not np.isfinite(c) or c <= 0 or c > (profile.n_samples + 1) * dx:
-            raise InvalidParameter(
-                f"{c:g} mm must be positive and ≤ the record length + Δx "
-                f"({(profile.n_samples + 1) * dx:g} mm)",
-                field="circumference_mm",
-            )
         source = "circumference_mm"
     elif check.status == "over":
         c = check.reference_circumference_mm
