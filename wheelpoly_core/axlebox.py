@@ -237,17 +237,18 @@ def detect_clipping(x: np.ndarray, *, full_scale: float | None = None, min_run: 
     x = np.asarray(x, dtype=np.float64)
     if x.size == 0:
         return 0, 0.0
-    level = float(full_scale) if full_scale else float(np.max(np.abs(x)))
+    level = float(full_scale) if full_scale else max(float(x.max()), -float(x.min()))
     if level <= 0:
         return 0, level
     thr = level * (1 - 1e-9)
     n = 0
-    for mask in (x >= thr, x <= -thr):
-        if not mask.any():
+    for idx in (np.flatnonzero(x >= thr), np.flatnonzero(x <= -thr)):
+        if idx.size < min_run:
             continue
-        edges = np.diff(np.concatenate(([0], mask.view(np.int8), [0])))
-        starts = np.flatnonzero(edges == 1)
-        stops = np.flatnonzero(edges == -1)
+        # runs of consecutive indices
+        brk = np.flatnonzero(np.diff(idx) != 1)
+        starts = np.concatenate(([0], brk + 1))
+        stops = np.concatenate((brk + 1, [idx.size]))
         runs = stops - starts
         n += int(runs[runs >= min_run].sum())
     return n, level
@@ -414,15 +415,44 @@ def _check_overlap(overlap: float) -> None:
         raise InvalidParameter(f"must be in [0, 1), got {overlap!r}", field="overlap")
 
 
-def _spectrogram_windows(x: np.ndarray, fs: float, nperseg: int, noverlap: int):
-    """Per-window PSDs (Hann, constant detrend) as ``scipy.signal.welch`` averages them."""
-    from scipy.signal import spectrogram
+def window_psds(x: np.ndarray, fs: float, nperseg: int, noverlap: int):
+    """One-sided PSD of every Hann window, exactly as :func:`scipy.signal.welch` forms them
+    before averaging (constant detrend, ``scaling="density"``).
 
-    f, t, s = spectrogram(
-        x, fs, window="hann", nperseg=nperseg, noverlap=noverlap, detrend="constant",
-        scaling="density", mode="psd",
-    )  # fmt: skip
-    return f, t, s
+    PSD_k(f) = c·|FFT(w·(x_k − x̄_k))|² / (fs·Σw²), c = 2 except at DC (and Nyquist for even
+    N).  Vectorised over a strided view of the frames: one batched real FFT.  The mean is
+    removed in the frequency domain, FFT(w·(x − x̄)) = FFT(w·x) − x̄·FFT(w), which touches
+    only bins 0 and ±1 because the Hann window's DFT is zero elsewhere.  (scipy ≥ 1.12
+    detrends frame by frame in Python inside ``welch`` and ``spectrogram``; this avoids that
+    and a full copy of the frames.)
+
+    Returns
+    -------
+    (frequency_hz, psd) : ndarray (nfreq,), ndarray (nwin, nfreq)
+        Window k starts at sample k·(nperseg − noverlap).
+    """
+    from numpy.lib.stride_tricks import sliding_window_view
+    from scipy.fft import rfft, rfftfreq
+    from scipy.signal import get_window
+
+    x = np.asarray(x, dtype=np.float64)
+    x = x - x.mean()  # a large offset would otherwise leak FFT rounding into every bin
+    step = nperseg - noverlap
+    frames = sliding_window_view(x, nperseg)[::step]
+    w = get_window("hann", nperseg)
+    mu = frames.mean(axis=1)
+    spec = rfft(frames * w, axis=1)
+    wf = rfft(w)
+    spec[:, 0] -= mu * wf[0]
+    spec[:, 1] -= mu * wf[1]
+    p = np.abs(spec)
+    p *= p
+    p *= 1.0 / (fs * np.sum(w * w))
+    if nperseg % 2:
+        p[:, 1:] *= 2.0
+    else:
+        p[:, 1:-1] *= 2.0
+    return rfftfreq(nperseg, 1.0 / fs), p
 
 
 @dataclass(frozen=True)
@@ -516,12 +546,12 @@ class OrderSpectrum:
 
 
 def wheel_angle_revs(speed_kmh: np.ndarray, fs: float, circumference_m: float) -> np.ndarray:
-    """Wheel angle [revolutions] at every sample: θ = s / C with s = ∫ v dt (trapezoid)."""
-    from scipy.integrate import cumulative_trapezoid
-
-    v = np.asarray(speed_kmh, dtype=np.float64) / 3.6
-    s = cumulative_trapezoid(v, dx=1.0 / fs, initial=0.0)
-    return s / circumference_m
+    """Wheel angle [revolutions] at every sample: θ = s / C with s = ∫ v dt by the trapezoid
+    rule, s_k = Δt·(Σ_{i≤k} v_i − (v_0 + v_k)/2)."""
+    v = np.asarray(speed_kmh, dtype=np.float64) * (1.0 / (3.6 * circumference_m * fs))
+    theta = np.cumsum(v)
+    theta -= 0.5 * (v[0] + v)
+    return theta
 
 
 def order_track(
@@ -557,7 +587,6 @@ def order_track(
     -------
     OrderSpectrum
     """
-    from scipy.signal import welch
 
     if not (math.isfinite(radius_m) and 0.1 <= radius_m <= 1.0):
         raise InvalidParameter(f"wheel radius {radius_m!r} m outside 0.1–1 m", field="radius_m")
@@ -577,13 +606,18 @@ def order_track(
     m = int(samples_per_rev)
     nperseg = m * int(block_revs)
     pieces = []
-    edges = np.diff(np.concatenate(([0], moving.view(np.int8), [0])))
-    for a, b in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True):
+    if moving.all():
+        runs = [(0, x.size)]
+    else:
+        edges = np.diff(np.concatenate(([0], moving.view(np.int8), [0])))
+        runs = zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True)
+    for a, b in runs:
         theta = wheel_angle_revs(v[a:b], fs, circ)
         if theta[-1] * m < nperseg:
             continue
-        grid = np.arange(int(theta[-1] * m) + 1) / m
-        pieces.append(resample_at(x[a:b] - x[a:b].mean(), np.interp(grid, theta, _index(b - a))))
+        grid = np.arange(int(theta[-1] * m) + 1) * (1.0 / m)
+        # the blocks' detrend removes the mean; resampling keeps constants exactly
+        pieces.append(resample_at(x[a:b], np.interp(grid, theta, _index(b - a))))
     if not pieces:
         raise InvalidRecording(
             f"fewer than {block_revs} wheel revolutions at speed for order tracking",
@@ -593,13 +627,9 @@ def order_track(
     total = None
     n_blocks = 0
     for y in pieces:
-        k = 1 + (y.size - nperseg) // (nperseg - noverlap)
-        order, p = welch(
-            y, m, window="hann", nperseg=nperseg, noverlap=noverlap, detrend="constant",
-            scaling="density",
-        )  # fmt: skip
-        total = p * k if total is None else total + p * k
-        n_blocks += k
+        order, p = window_psds(y, m, nperseg, noverlap)  # = welch's frames, averaged below
+        total = p.sum(axis=0) if total is None else total + p.sum(axis=0)
+        n_blocks += p.shape[0]
     psd = total / n_blocks
     return OrderSpectrum(
         order=order,
@@ -733,12 +763,10 @@ class AxleboxAnalysis:
 
 
 def _window_speed_stats(v: np.ndarray, starts: np.ndarray, nperseg: int):
-    """Mean, min and max speed per window (min/max from 9 evenly spaced points; the speed
-    channel is slow and smooth, interpolated by the reader)."""
-    c = np.concatenate(([0.0], np.cumsum(v)))
-    mean = (c[starts + nperseg] - c[starts]) / nperseg
-    pts = v[starts[:, None] + np.linspace(0, nperseg - 1, 9).astype(int)[None, :]]
-    return mean, pts.min(axis=1), pts.max(axis=1)
+    """Mean, min and max speed per window from 33 evenly spaced points (the speed channel is
+    slow and smooth: the reader interpolates it linearly between its own samples)."""
+    pts = v[starts[:, None] + np.linspace(0, nperseg - 1, 33).astype(int)[None, :]]
+    return pts.mean(axis=1), pts.min(axis=1), pts.max(axis=1)
 
 
 def _longest_stretch(vmin: np.ndarray, vmax: np.ndarray, tol: float) -> tuple[int, int]:
@@ -808,11 +836,11 @@ def analyze_recording(
     nperseg = _window_samples(window_s, fs)
     hop_n = max(1, nperseg // 20) if hop_s is None else max(1, round(hop_s * fs))
     warnings: list[str] = []
-    segs = [(a, b) for a, b in rec.segments() if b - a >= nperseg]
-    if len(rec.segments()) > 1:
+    all_segs = rec.segments()
+    segs = [(a, b) for a, b in all_segs if b - a >= nperseg]
+    if len(all_segs) > 1:
         warnings.append(
-            f"{len(rec.segments()) - 1} time gap(s): analysed as {len(rec.segments())} "
-            "separate segments"
+            f"{len(all_segs) - 1} time gap(s): analysed as {len(all_segs)} separate segments"
         )
     if not segs:
         raise InvalidRecording(
@@ -843,16 +871,16 @@ def analyze_recording(
     spectra, vmean, vmin, vmax = [], [], [], []
     f = None
     for a, b in segs:
-        f, _, s = _spectrogram_windows(x[a:b], fs, nperseg, noverlap)
+        f, s = window_psds(x[a:b], fs, nperseg, noverlap)
         spectra.append(s)
         if v_all is not None:
-            starts = np.arange(s.shape[1]) * step
+            starts = np.arange(s.shape[0]) * step
             m, lo, hi = _window_speed_stats(v_all[a:b], starts, nperseg)
             vmean.append(m)
             vmin.append(lo)
             vmax.append(hi)
-    sxx = np.concatenate(spectra, axis=1)
-    n_win = sxx.shape[1]
+    sxx = np.concatenate(spectra, axis=0) if len(spectra) > 1 else spectra[0]
+    n_win = sxx.shape[0]
     sel = (0, n_win)
     speed_mean = None
     constant = False
@@ -878,7 +906,7 @@ def analyze_recording(
         if require_orders:
             raise InvalidRecording(msg, field="speed_kmh")
         warnings.append(msg)
-    psd = sxx[:, sel[0] : sel[1]].mean(axis=1)
+    psd = sxx[sel[0] : sel[1]].mean(axis=0)
     df = float(f[1] - f[0])
     amp = psd_to_amplitude(psd, df, nperseg)
     f_rot = None
@@ -908,7 +936,7 @@ def analyze_recording(
     }
     if v_all is not None and sel[1] > sel[0]:
         # window start times of the stretch (windows are numbered across segments)
-        starts_t = np.concatenate([t[a + np.arange(s.shape[1]) * step]
+        starts_t = np.concatenate([t[a + np.arange(s.shape[0]) * step]
                                    for (a, _), s in zip(segs, spectra, strict=True)])  # fmt: skip
         info["stretch_start_s"] = float(starts_t[sel[0]])
         info["stretch_end_s"] = float(starts_t[sel[1] - 1] + nperseg / fs)
@@ -965,10 +993,13 @@ def _samples_per_rev(v_kmh: np.ndarray, fs: float, circ: float) -> int:
     from scipy.fft import next_fast_len
 
     v = np.asarray(v_kmh)
-    moving = v[v >= MIN_TRACKING_SPEED_KMH]
-    if moving.size == 0:
-        return 64
-    need = fs * circ / (float(moving.min()) / 3.6)
+    v_low = float(v.min())
+    if v_low < MIN_TRACKING_SPEED_KMH:
+        moving = v[v >= MIN_TRACKING_SPEED_KMH]
+        if moving.size == 0:
+            return 64
+        v_low = float(moving.min())
+    need = fs * circ / (v_low / 3.6)
     m = int(next_fast_len(max(64, math.ceil(need)), real=True))
     if m % 2:
         m = int(next_fast_len(m + 1, real=True))
@@ -1007,8 +1038,10 @@ def resample_at(x: np.ndarray, u: np.ndarray) -> np.ndarray:
 
 def _revs(v_kmh: np.ndarray, fs: float, radius_m: float) -> float:
     """Wheel revolutions covered at tracking speed: Σ v / fs / (2πR)."""
-    moving = v_kmh[v_kmh >= MIN_TRACKING_SPEED_KMH]
-    return float(np.sum(moving) / 3.6 / fs / (2 * math.pi * radius_m))
+    total = float(np.sum(v_kmh))
+    if float(v_kmh.min()) < MIN_TRACKING_SPEED_KMH:
+        total = float(np.sum(v_kmh[v_kmh >= MIN_TRACKING_SPEED_KMH]))
+    return total / 3.6 / fs / (2 * math.pi * radius_m)
 
 
 def _merge_orders(parts: list[OrderSpectrum]) -> OrderSpectrum:

@@ -361,3 +361,33 @@ def test_to_dict_is_plain_json():
     for key in ("moving_rms", "unit", "peaks", "order_spectrum", "warnings"):
         assert key in d
     assert set(d["moving_rms"]) >= {"window_s", "hop_s", "mean", "max", "p99_85", "n_windows"}
+
+
+@pytest.mark.parametrize(("nperseg", "noverlap"), [(1000, 500), (777, 100), (256, 0)])
+def test_window_psds_average_to_scipy_welch(nperseg, noverlap):
+    # a large offset and a trend: the frequency-domain detrend must match welch's
+    rng = np.random.default_rng(12)
+    x = 50.0 + 1e-3 * np.arange(20_000) + rng.standard_normal(20_000)
+    f, p = axlebox.window_psds(x, 1000.0, nperseg, noverlap)
+    f_ref, p_ref = signal.welch(
+        x, 1000.0, window="hann", nperseg=nperseg, noverlap=noverlap, detrend="constant"
+    )
+    np.testing.assert_allclose(f, f_ref)
+    # equal to rounding: 1e-9 relative, 1e-12 of the largest value absolute (bins near DC)
+    np.testing.assert_allclose(p.mean(axis=0), p_ref, rtol=1e-9, atol=1e-12 * p_ref.max())
+    assert p.shape[0] == 1 + (x.size - nperseg) // (nperseg - noverlap)
+
+
+def test_order_track_equals_welch_on_the_angle_resampled_signal_at_constant_speed():
+    # at constant speed θ is linear in t, so the resampling can be written out directly
+    v, fs = 180.0, 2000.0
+    x = np.random.default_rng(13).standard_normal(int(30 * fs))
+    os_ = order_track(x, fs, v, R, block_revs=8)
+    m = os_.samples_per_rev
+    samples_per_rev_time = fs / f_rot(v)
+    u = np.arange(int((x.size - 1) / samples_per_rev_time * m) + 1) * samples_per_rev_time / m
+    u = u[u <= x.size - 1]
+    y = axlebox.resample_at(x, u)
+    order, p_ref = signal.welch(y, m, window="hann", nperseg=8 * m, noverlap=4 * m)
+    np.testing.assert_allclose(os_.order, order)
+    np.testing.assert_allclose(os_.psd, p_ref, rtol=1e-6, atol=1e-9 * p_ref.max())
