@@ -1,0 +1,47 @@
+"""Coupled vehicle/track dynamics (physics.md §1-4, 7).
+
+Time domain (this namespace):
+
+- :func:`simulate` — run the coupled model; returns a :class:`SimulationResult`
+- :class:`Scenario` and its parts :class:`Vehicle`, :class:`Wheelset`, :class:`Track`,
+  :class:`Contact`, :class:`Numerics`
+- roughness helpers :func:`harmonic`, :func:`haversine_flat`, :func:`from_profile`,
+  :func:`wheel_roughness`, :class:`WheelRoughness`, :class:`RailIrregularity`
+
+Frequency domain: :mod:`wheelpoly_core.sim.frequency`; wheelset FE:
+:mod:`wheelpoly_core.sim.wheelset`.
+"""
+
+from __future__ import annotations
+
+from wheelpoly_core.sim.integrate import MODEL_VERSION, simulate
+from wheelpoly_core.sim.results import SimulationResult
+from wheelpoly_core.sim.roughness import (
+    RailIrregularity,
+    WheelRoughness,
+    from_profile,
+    from_samples,
+    harmonic,
+    haversine_flat,
+    wheel_roughness,
+)
+from wheelpoly_core.sim.scenario import Contact, Numerics, Scenario, Track, Vehicle, Wheelset
+
+__all__ = [
+    "MODEL_VERSION",
+    "Contact",
+    "Numerics",
+    "RailIrregularity",
+    "Scenario",
+    "SimulationResult",
+    "Track",
+    "Vehicle",
+    "WheelRoughness",
+    "Wheelset",
+    "from_profile",
+    "from_samples",
+    "harmonic",
+    "haversine_flat",
+    "simulate",
+    "wheel_roughness",
+]

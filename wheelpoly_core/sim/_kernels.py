@@ -1,0 +1,245 @@
+"""The compiled time-stepping kernel of the coupled vehicle/track system (numba).
+
+One flat state vector X = [rail0 q (K), rail0 w (K), rail1 q, rail1 w, slab η (n_seg·n_s),
+vehicle x (n_v)] with velocities V and accelerations A.  Zhai's explicit two-step method
+[Zhai, W. (1996) Two simple fast integration methods for large-scale dynamic problems in
+engineering. Int. J. Numer. Meth. Engng 39, 4199-4214]:
+
+    X_{n+1} = X_n + V_n Δt + (1/2 + ψ) A_n Δt² − ψ A_{n−1} Δt²
+    V_{n+1} = V_n + (1 + φ) A_n Δt − φ A_{n−1} Δt
+    A_{n+1} = f(X_{n+1}, V_{n+1}, t_{n+1})
+
+(ψ = φ = 0 on the first step).  For ψ = φ = 1/2 an undamped mode is stable for ωΔt ≤ 2.
+:func:`accelerations` evaluates f: rail modal forces, pad forces gathered/scattered through
+the mode-shape matrix at the pads, slab modes, nonlinear Hertz contact at the moving wheels
+(rail shapes at the wheel evaluated by the Chebyshev recurrence
+sin((k+1)θ) = 2 cos θ sin(kθ) − sin((k−1)θ)), and the linear vehicle.
+``integrate.py`` holds a plain-numpy transcription of the same step (test reference).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+__all__ = ["accelerations", "run"]
+
+_JIT = {"cache": True, "fastmath": True, "nogil": True}
+
+
+@nb.njit(**_JIT)
+def accelerations(
+    X, V, t, A, P, zr, zw_buf,
+    K, kqq, kww, kqw, cq, shape_scale, a1,
+    zp, php, pseg, kp, cp, n_seg, ns, slab_w2, slab_c,
+    nv, inv_mass, kv, cv, fg, bc,
+    c_h, wheel_x0, speed, radius, rough, theta0, irr, irr_dx,
+    u_buf, fv_buf, cheb,
+):  # fmt: skip
+    """A = f(X, V, t); also fills the contact forces P (8,) and rail deflections zr (8,)."""
+    n_pad = zp.shape[0]
+    slab0 = 4 * K
+    veh0 = slab0 + n_seg * ns
+    # rail internal forces
+    for r in range(2):
+        oq = 2 * K * r
+        ow = oq + K
+        for k in range(K):
+            q = X[oq + k]
+            w = X[ow + k]
+            A[oq + k] = -kqq[k] * q + kqw[k] * w - cq[k] * V[oq + k]
+            A[ow + k] = -kww[k] * w + kqw[k] * q
+    # slab internal forces
+    for g in range(n_seg):
+        for n in range(ns):
+            i = slab0 + g * ns + n
+            A[i] = -slab_w2[n] * X[i] - slab_c[n] * V[i]
+    # pads: F_s = k (z_r - z_s) + c (z_r' - z_s'); both rails share the pad shape rows
+    o0 = 0
+    o1 = 2 * K
+    u0 = u_buf[0]
+    u1 = u_buf[1]
+    a0 = u_buf[2]
+    a1r = u_buf[3]
+    for k in range(K):
+        u0[k] = kp * X[o0 + k] + cp * V[o0 + k]
+        u1[k] = kp * X[o1 + k] + cp * V[o1 + k]
+        a0[k] = 0.0
+        a1r[k] = 0.0
+    for s in range(n_pad):
+        z = zp[s]
+        f0 = 0.0
+        f1 = 0.0
+        for k in range(K):
+            f0 += z[k] * u0[k]
+            f1 += z[k] * u1[k]
+        if ns > 0:
+            o = slab0 + pseg[s] * ns
+            zs = 0.0
+            for n in range(ns):
+                zs += php[s, n] * (kp * X[o + n] + cp * V[o + n])
+            f0 -= zs
+            f1 -= zs
+            for n in range(ns):
+                A[o + n] += (f0 + f1) * php[s, n]
+        for k in range(K):
+            a0[k] -= f0 * z[k]
+            a1r[k] -= f1 * z[k]
+    for k in range(K):
+        A[o0 + k] += a0[k]
+        A[o1 + k] += a1r[k]
+    # vehicle linear forces
+    for i in range(nv):
+        acc = fg[i]
+        for j in range(nv):
+            acc -= kv[i, j] * X[veh0 + j] + cv[i, j] * V[veh0 + j]
+        fv_buf[i] = acc
+    # contact: rail shapes at the 8 wheels by 8 interleaved Chebyshev recurrences
+    n_r = rough.shape[1]
+    n_h = irr.shape[1]
+    sp = cheb[0]
+    sc = cheb[1]
+    c2 = cheb[2]
+    zacc = cheb[3]
+    for j in range(8):
+        th = a1 * (wheel_x0[j] + speed * t)
+        c2[j] = 2.0 * math.cos(th)
+        sp[j] = 0.0
+        sc[j] = math.sin(th)
+        zacc[j] = 0.0
+    o1 = 2 * K
+    for k in range(K):
+        q0 = X[k]
+        q1 = X[o1 + k]
+        for j in range(8):
+            zk = shape_scale * sc[j]
+            zw_buf[k, j] = zk
+            if j % 2 == 0:
+                zacc[j] += zk * q0
+            else:
+                zacc[j] += zk * q1
+            sn = c2[j] * sc[j] - sp[j]
+            sp[j] = sc[j]
+            sc[j] = sn
+    for j in range(8):
+        r = j % 2
+        x = wheel_x0[j] + speed * t
+        z_r = zacc[j]
+        zr[j] = z_r
+        z_w = 0.0
+        for i in range(nv):
+            z_w += bc[j, i] * X[veh0 + i]
+        # wheel radius deviation at the contact angle (periodic linear interpolation)
+        ang = theta0[j] + speed * t / radius
+        pos = ang / (2.0 * math.pi) * n_r
+        pos = pos - math.floor(pos / n_r) * n_r
+        i0 = int(pos)
+        if i0 >= n_r:
+            i0 = n_r - 1
+        fr = pos - i0
+        i1 = i0 + 1
+        if i1 == n_r:
+            i1 = 0
+        rdev = rough[j, i0] * (1.0 - fr) + rough[j, i1] * fr
+        # rail irregularity
+        hx = x / irr_dx
+        h = 0.0
+        if hx >= 0.0 and hx < n_h - 1:
+            h0 = int(hx)
+            fh = hx - h0
+            h = irr[r, h0] * (1.0 - fh) + irr[r, h0 + 1] * fh
+        delta = z_w - z_r + rdev + h
+        p = 0.0
+        if delta > 0.0:
+            p = c_h * delta * math.sqrt(delta)
+        P[j] = p
+        for i in range(nv):
+            fv_buf[i] -= bc[j, i] * p
+    for k in range(K):
+        A[k] += (
+            P[0] * zw_buf[k, 0] + P[2] * zw_buf[k, 2] + P[4] * zw_buf[k, 4] + P[6] * zw_buf[k, 6]
+        )
+        A[o1 + k] += (
+            P[1] * zw_buf[k, 1] + P[3] * zw_buf[k, 3] + P[5] * zw_buf[k, 5] + P[7] * zw_buf[k, 7]
+        )
+    for i in range(nv):
+        A[veh0 + i] = fv_buf[i] * inv_mass[i]
+
+
+@nb.njit(**_JIT)
+def run(
+    X, V, n_steps, dt, psi, phi, decim,
+    K, kqq, kww, kqw, cq, shape_scale, a1,
+    zp, php, pseg, kp, cp, n_seg, ns, slab_w2, slab_c,
+    nv, inv_mass, kv, cv, fg, bc, bb,
+    c_h, wheel_x0, speed, radius, rough, theta0, irr, irr_dx,
+    out_force, out_box, out_angle, out_rail, p_max, p_min, loss_steps, loss_events,
+):  # fmt: skip
+    """Advance ``n_steps`` steps from (X, V) at t = 0 (X, V updated in place); write every
+    ``decim``-th step (including step 0) to the ``out_*`` arrays (n_out, 8)."""
+    n = X.size
+    veh0 = 4 * K + n_seg * ns
+    A = np.zeros(n)
+    A_prev = np.zeros(n)
+    P = np.zeros(8)
+    zr = np.zeros(8)
+    zw_buf = np.zeros((K, 8))
+    cheb = np.zeros((4, 8))
+    u_buf = np.zeros((4, K))
+    fv_buf = np.zeros(nv)
+    in_loss = np.zeros(8, dtype=np.bool_)
+    accelerations(
+        X, V, 0.0, A, P, zr, zw_buf, K, kqq, kww, kqw, cq, shape_scale, a1,
+        zp, php, pseg, kp, cp, n_seg, ns, slab_w2, slab_c,
+        nv, inv_mass, kv, cv, fg, bc, c_h, wheel_x0, speed, radius, rough, theta0, irr, irr_dx,
+        u_buf, fv_buf, cheb,
+    )  # fmt: skip
+    i_out = 0
+    dt2 = dt * dt
+    for step in range(n_steps + 1):
+        # bookkeeping of the state at this step
+        for j in range(8):
+            p = P[j]
+            if p > p_max[j]:
+                p_max[j] = p
+            if p < p_min[j]:
+                p_min[j] = p
+            if p == 0.0:
+                loss_steps[j] += 1
+                if not in_loss[j]:
+                    loss_events[j] += 1
+                    in_loss[j] = True
+            else:
+                in_loss[j] = False
+        if step % decim == 0 and i_out < out_force.shape[0]:
+            t = step * dt
+            for j in range(8):
+                out_force[i_out, j] = P[j]
+                out_rail[i_out, j] = zr[j]
+                out_angle[i_out, j] = theta0[j] + speed * t / radius
+                acc = 0.0
+                for i in range(nv):
+                    acc += bb[j, i] * A[veh0 + i]
+                out_box[i_out, j] = acc
+            i_out += 1
+        if step == n_steps:
+            break
+        if step == 0:
+            c_x1, c_x2, c_v1, c_v2 = 0.5 * dt2, 0.0, dt, 0.0
+        else:
+            c_x1, c_x2 = (0.5 + psi) * dt2, psi * dt2
+            c_v1, c_v2 = (1.0 + phi) * dt, phi * dt
+        for i in range(n):
+            a_n = A[i]
+            X[i] += V[i] * dt + c_x1 * a_n - c_x2 * A_prev[i]
+            V[i] += c_v1 * a_n - c_v2 * A_prev[i]
+            A_prev[i] = a_n
+        accelerations(
+            X, V, (step + 1) * dt, A, P, zr, zw_buf, K, kqq, kww, kqw, cq, shape_scale, a1,
+            zp, php, pseg, kp, cp, n_seg, ns, slab_w2, slab_c,
+            nv, inv_mass, kv, cv, fg, bc, c_h, wheel_x0, speed, radius, rough, theta0, irr,
+            irr_dx, u_buf, fv_buf, cheb,
+        )  # fmt: skip
+    return i_out

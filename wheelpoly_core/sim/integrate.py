@@ -1,0 +1,508 @@
+"""Public driver of the time-domain engine: validation, static equilibrium, kernel call.
+
+:func:`simulate` builds the coupled system (track matrices, vehicle matrices, Hertz constant,
+roughness), solves the static equilibrium of the whole system (Newton on the nonlinear
+Hertz springs, at the wheels' start positions and angles), starts from that state with the
+quasi-static velocity of the moving vehicle (the static solution convected at speed v, by a
+central difference over ±Δt), so no start-up transient pollutes the results, and advances
+the compiled kernel of :mod:`wheelpoly_core.sim._kernels`.
+
+:func:`run_numpy` is a plain-numpy transcription of the same step used as the test
+reference (also runs with ``NUMBA_DISABLE_JIT=1``).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from wheelpoly_core.errors import InvalidParameter
+from wheelpoly_core.sim import _kernels
+from wheelpoly_core.sim.contact import hertz_constant, hertz_force
+from wheelpoly_core.sim.roughness import RailIrregularity, WheelRoughness
+from wheelpoly_core.sim.scenario import Scenario
+from wheelpoly_core.sim.track import TrackMatrices, track_matrices
+from wheelpoly_core.sim.vehicle import VehicleMatrices, vehicle_matrices
+
+__all__ = ["CoupledSystem", "build_system", "run_numpy", "simulate", "static_equilibrium"]
+
+MODEL_VERSION = "wheelpoly-sim 1.0 (Timoshenko modal rails, discrete pads, modal slab on CAM, "
+MODEL_VERSION += "10-body vertical vehicle, FE wheelset modes, Hertz, Zhai explicit)"
+
+STABILITY_MARGIN = 0.95  # ω_max Δt must stay below 0.95 · 2 (Zhai ψ = φ = 1/2 limit is 2)
+
+
+@dataclass
+class CoupledSystem:
+    """Everything the kernel needs, plus the pieces it was built from."""
+
+    scenario: Scenario
+    track: TrackMatrices
+    vehicle: VehicleMatrices
+    c_h: float
+    speed: float
+    wheel_x0: np.ndarray  # (8,)
+    roughness: WheelRoughness
+    irregularity: RailIrregularity
+    n_steps: int
+
+    @property
+    def n_rail_modes(self) -> int:
+        return self.track.n_modes
+
+    @property
+    def n_track(self) -> int:
+        return self.track.size
+
+    @property
+    def size(self) -> int:
+        return self.track.size + self.vehicle.size
+
+    @property
+    def n_slab_modes(self) -> int:
+        return 0 if self.track.slab is None else self.track.slab.n_modes
+
+    @property
+    def n_segments(self) -> int:
+        return 0 if self.track.slab is None else self.track.slab.n_segments
+
+    def wheel_positions(self, t: float) -> np.ndarray:
+        return self.wheel_x0 + self.speed * t
+
+    def kernel_arrays(self) -> dict:
+        tr, ve = self.track, self.vehicle
+        rail = tr.rail
+        wb = np.sqrt(np.maximum(rail._eig()[0], 0.0))
+        slab = tr.slab
+        return {
+            "K": rail.n_modes,
+            "kqq": np.ascontiguousarray(rail.k_qq),
+            "kww": np.ascontiguousarray(rail.k_ww),
+            "kqw": np.ascontiguousarray(rail.k_qw),
+            "cq": np.ascontiguousarray(2 * rail.damping_ratio * wb),
+            "shape_scale": rail.shape_scale,
+            "a1": math.pi / rail.length,
+            "zp": tr.pad_rail_shapes,
+            "php": tr.pad_slab_shapes if slab is not None else np.zeros((tr.pad_x.size, 0)),
+            "pseg": np.ascontiguousarray(tr.pad_segment, dtype=np.int64),
+            "kp": tr.pad_stiffness,
+            "cp": tr.pad_damping,
+            "n_seg": self.n_segments,
+            "ns": self.n_slab_modes,
+            "slab_w2": slab.omega2 if slab is not None else np.zeros(0),
+            "slab_c": slab.damping if slab is not None else np.zeros(0),
+            "nv": ve.size,
+            "inv_mass": 1.0 / ve.mass,
+            "kv": np.ascontiguousarray(ve.K),
+            "cv": np.ascontiguousarray(ve.C),
+            "fg": ve.gravity_force,
+            "bc": np.ascontiguousarray(ve.B_contact),
+            "bb": np.ascontiguousarray(ve.B_box),
+            "c_h": self.c_h,
+            "wheel_x0": np.ascontiguousarray(self.wheel_x0),
+            "speed": self.speed,
+            "radius": self.scenario.wheelset.wheel_radius,
+            "rough": self.roughness.radius_deviation,
+            "theta0": self.roughness.initial_angle,
+            "irr": self.irregularity.height,
+            "irr_dx": self.irregularity.dx,
+        }
+
+    # --- linear algebra shared by statics and the stability check -------------------------
+    def stiffness(self) -> np.ndarray:
+        n, nt = self.size, self.n_track
+        k = np.zeros((n, n))
+        k[:nt, :nt] = self.track.K
+        k[nt:, nt:] = self.vehicle.K
+        return k
+
+    def mass(self) -> np.ndarray:
+        return np.concatenate([np.ones(self.n_track), self.vehicle.mass])
+
+    def contact_matrix(self, t: float) -> np.ndarray:
+        """G (8, N): δ = G u + r + h."""
+        g = np.zeros((8, self.size))
+        x = self.wheel_positions(t)
+        for j in range(8):
+            g[j, : self.n_track] = -self.track.contact_row(x[j], j % 2)
+        g[:, self.n_track :] = self.vehicle.B_contact
+        return g
+
+    def forcing(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Gravity load vector f (N,) and the geometric offset c = r + h of each wheel (8,)."""
+        f = np.zeros(self.size)
+        f[self.n_track :] = self.vehicle.gravity_force
+        rough = self.roughness
+        n = rough.n_points
+        ang = rough.initial_angle + self.speed * t / self.scenario.wheelset.wheel_radius
+        c = np.empty(8)
+        grid = 2 * np.pi * np.arange(n) / n
+        x = self.wheel_positions(t)
+        irr = self.irregularity
+        xi = irr.dx * np.arange(irr.height.shape[1])
+        for j in range(8):
+            r = np.interp(
+                np.mod(ang[j], 2 * np.pi), grid, rough.radius_deviation[j], period=2 * np.pi
+            )
+            h = np.interp(x[j], xi, irr.height[j % 2], left=0.0, right=0.0)
+            c[j] = r + h
+        return f, c
+
+
+def build_system(
+    scenario: Scenario,
+    *,
+    speed_kmh: float,
+    revolutions: float,
+    roughness: WheelRoughness | None = None,
+    rail_irregularity: RailIrregularity | None = None,
+    n_rail_modes: int | None = None,
+) -> CoupledSystem:
+    """Validate the inputs and assemble the coupled system."""
+    if not isinstance(scenario, Scenario):
+        raise InvalidParameter("expected a Scenario", field="scenario")
+    if not (isinstance(speed_kmh, int | float) and math.isfinite(speed_kmh) and speed_kmh > 0):
+        raise InvalidParameter(f"must be a finite number > 0, got {speed_kmh!r}", field="speed_kmh")
+    if not (math.isfinite(revolutions) and revolutions > 0):
+        raise InvalidParameter(f"must be > 0, got {revolutions!r}", field="revolutions")
+    roughness = WheelRoughness.smooth() if roughness is None else roughness
+    if not isinstance(roughness, WheelRoughness):
+        raise InvalidParameter("expected a WheelRoughness", field="roughness")
+    irr = RailIrregularity.none() if rail_irregularity is None else rail_irregularity
+    s = scenario
+    v = speed_kmh / 3.6
+    dt = s.numerics.dt
+    radius = s.wheelset.wheel_radius
+    duration = revolutions * 2 * math.pi * radius / v
+    n_steps = round(duration / dt)
+    if n_steps < 1:
+        raise InvalidParameter("shorter than one time step", field="revolutions")
+    tm = track_matrices(s.track, n_rail_modes)
+    vm = vehicle_matrices(s.vehicle, s.wheelset)
+    c_h = hertz_constant(radius, s.contact)
+    # wheel positions: leading wheelset first
+    span = float(vm.wheel_x_offsets[-1])
+    margin = s.numerics.end_margin
+    lead0 = s.numerics.start_position if s.numerics.start_position is not None else margin + span
+    travel = v * n_steps * dt
+    needed = span + travel + 2 * margin
+    if lead0 - span < margin - 1e-9 or lead0 + travel > s.track.rail_length - margin + 1e-9:
+        raise InvalidParameter(
+            f"the wheels must stay {margin:g} m from the rail ends over the run: with the vehicle "
+            f"span {span:g} m and {travel:.2f} m of travel the rail must be at least "
+            f"{needed:.2f} m long (got {s.track.rail_length:g} m; start position {lead0:.2f} m)",
+            field="track.rail_length",
+        )
+    x0 = np.repeat(lead0 - vm.wheel_x_offsets, 2)
+    system = CoupledSystem(s, tm, vm, c_h, v, x0, roughness, irr, n_steps)
+    _check_stability(system)
+    return system
+
+
+def _check_stability(system: CoupledSystem) -> None:
+    """ω_max Δt ≤ 2·margin, ω_max from a power iteration on M⁻¹K (track, vehicle and the
+    contact springs at three times the static load)."""
+    k = system.stiffness()
+    g = system.contact_matrix(0.0)
+    p_ref = 3.0 * system.vehicle.static_wheel_loads[0]
+    kh = 1.5 * system.c_h ** (2 / 3) * p_ref ** (1 / 3)
+    k += kh * g.T @ g
+    minv_sqrt = 1 / np.sqrt(system.mass())
+    a = minv_sqrt[:, None] * k * minv_sqrt[None, :]
+    x = np.random.default_rng(0).standard_normal(a.shape[0])
+    lam = 0.0
+    for _ in range(60):
+        y = a @ x
+        lam = float(np.linalg.norm(y) / np.linalg.norm(x))
+        x = y / np.linalg.norm(y)
+    w_max = math.sqrt(lam) * 1.02
+    dt = system.scenario.numerics.dt
+    if w_max * dt > 2 * STABILITY_MARGIN:
+        raise InvalidParameter(
+            f"explicit scheme unstable: highest frequency {w_max / 2 / math.pi:.0f} Hz needs "
+            f"dt <= {2 * STABILITY_MARGIN / w_max:.3g} s",
+            field="numerics.dt",
+        )
+
+
+def static_equilibrium(system: CoupledSystem, t: float = 0.0, u0: np.ndarray | None = None):
+    """Static state u (N,) and contact forces P (8,) at time t (wheel positions and angles
+    of t): K u = f − Gᵀ P(G u + c), solved by Newton from the linearised contact."""
+    k = system.stiffness()
+    g = system.contact_matrix(t)
+    f, c = system.forcing(t)
+    c_h = system.c_h
+    if u0 is None:
+        p0 = system.vehicle.static_wheel_loads
+        d0 = (p0 / c_h) ** (2 / 3)
+        kh = 1.5 * c_h * np.sqrt(d0)
+        u = np.linalg.solve(k + g.T @ (kh[:, None] * g), f - g.T @ (p0 - kh * d0 + kh * c))
+    else:
+        u = u0.copy()
+    for _ in range(50):
+        d = g @ u + c
+        p = hertz_force(d, c_h)
+        res = k @ u - f + g.T @ p
+        kt = 1.5 * c_h * np.sqrt(np.maximum(d, 0.0))
+        jac = k + g.T @ (kt[:, None] * g)
+        du = np.linalg.solve(jac, -res)
+        step = 1.0
+        norm0 = np.linalg.norm(res)
+        for _ in range(30):
+            un = u + step * du
+            dn = g @ un + c
+            rn = k @ un - f + g.T @ hertz_force(dn, c_h)
+            if np.linalg.norm(rn) <= norm0 or step < 1e-6:
+                break
+            step *= 0.5
+        u = un
+        if np.max(np.abs(step * du)) < 1e-15 + 1e-12 * np.max(np.abs(u)):
+            break
+    d = g @ u + c
+    return u, hertz_force(d, c_h)
+
+
+def initial_state(system: CoupledSystem) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(X0, V0, P0): static equilibrium at t = 0 and its convected (quasi-static) velocity."""
+    dt = system.scenario.numerics.dt
+    u, p = static_equilibrium(system, 0.0)
+    up, _ = static_equilibrium(system, dt, u)
+    um, _ = static_equilibrium(system, -dt, u)
+    vel = (up - um) / (2 * dt)
+    return _to_kernel_order(system, u), _to_kernel_order(system, vel), p
+
+
+def _to_kernel_order(system: CoupledSystem, u: np.ndarray) -> np.ndarray:
+    # The global order of statics equals the kernel order: [track (rails, slab), vehicle].
+    return np.ascontiguousarray(u, dtype=float)
+
+
+def _output_arrays(system: CoupledSystem):
+    decim = system.scenario.numerics.decimation
+    n_out = system.n_steps // decim + 1
+    return {
+        "out_force": np.zeros((n_out, 8)),
+        "out_box": np.zeros((n_out, 8)),
+        "out_angle": np.zeros((n_out, 8)),
+        "out_rail": np.zeros((n_out, 8)),
+        "p_max": np.full(8, -np.inf),
+        "p_min": np.full(8, np.inf),
+        "loss_steps": np.zeros(8, dtype=np.int64),
+        "loss_events": np.zeros(8, dtype=np.int64),
+    }
+
+
+def run_compiled(system: CoupledSystem, X: np.ndarray, V: np.ndarray, n_steps: int | None = None):
+    """Advance the compiled kernel; returns (outputs dict, wall time [s] of the kernel call).
+    The kernel is compiled (or loaded from cache) by a one-step warm-up first."""
+    ka = system.kernel_arrays()
+    num = system.scenario.numerics
+    n_steps = system.n_steps if n_steps is None else n_steps
+    order = [
+        "K", "kqq", "kww", "kqw", "cq", "shape_scale", "a1",
+        "zp", "php", "pseg", "kp", "cp", "n_seg", "ns", "slab_w2", "slab_c",
+        "nv", "inv_mass", "kv", "cv", "fg", "bc", "bb",
+        "c_h", "wheel_x0", "speed", "radius", "rough", "theta0", "irr", "irr_dx",
+    ]  # fmt: skip
+    args = [ka[k] for k in order]
+    outs_order = [
+        "out_force",
+        "out_box",
+        "out_angle",
+        "out_rail",
+        "p_max",
+        "p_min",
+        "loss_steps",
+        "loss_events",
+    ]
+    warm = _output_arrays(system)
+    _kernels.run(
+        X.copy(),
+        V.copy(),
+        1,
+        num.dt,
+        num.psi,
+        num.phi,
+        num.decimation,
+        *args,
+        *[warm[k] for k in outs_order],
+    )
+    outs = _output_arrays(system)
+    if n_steps != system.n_steps:
+        n_out = n_steps // num.decimation + 1
+        for key in ("out_force", "out_box", "out_angle", "out_rail"):
+            outs[key] = np.zeros((n_out, 8))
+    t0 = time.perf_counter()
+    _kernels.run(
+        X,
+        V,
+        n_steps,
+        num.dt,
+        num.psi,
+        num.phi,
+        num.decimation,
+        *args,
+        *[outs[k] for k in outs_order],
+    )
+    wall = time.perf_counter() - t0
+    return outs, wall
+
+
+# --------------------------------------------------------------------------------------
+# plain-numpy reference of the same step
+# --------------------------------------------------------------------------------------
+def accelerations_numpy(system: CoupledSystem, X: np.ndarray, V: np.ndarray, t: float):
+    """A, P, zr of the state (X, V) at time t, written with numpy array operations."""
+    ka = system.kernel_arrays()
+    K = ka["K"]
+    ns, n_seg = ka["ns"], ka["n_seg"]
+    s0 = 4 * K
+    v0 = s0 + ns * n_seg
+    A = np.zeros_like(X)
+    fv = ka["fg"] - ka["kv"] @ X[v0:] - ka["cv"] @ V[v0:]
+    eta, etad = X[s0:v0].reshape(n_seg, ns), V[s0:v0].reshape(n_seg, ns)
+    a_slab = -ka["slab_w2"] * eta - ka["slab_c"] * etad
+    zp, php, pseg = ka["zp"], ka["php"], ka["pseg"]
+    x = ka["wheel_x0"] + ka["speed"] * t
+    zw = ka["shape_scale"] * np.sin(np.outer(x, ka["a1"] * np.arange(1, K + 1)))
+    zv = ka["bc"] @ X[v0:]
+    rough = ka["rough"]
+    n_r = rough.shape[1]
+    pos = np.mod((ka["theta0"] + ka["speed"] * t / ka["radius"]) / (2 * np.pi) * n_r, n_r)
+    i0 = np.minimum(pos.astype(np.int64), n_r - 1)
+    fr = pos - i0
+    i1 = (i0 + 1) % n_r
+    rdev = rough[np.arange(8), i0] * (1 - fr) + rough[np.arange(8), i1] * fr
+    irr, dx = ka["irr"], ka["irr_dx"]
+    hx = x / dx
+    h = np.zeros(8)
+    ok = (hx >= 0) & (hx < irr.shape[1] - 1)
+    h0 = hx[ok].astype(np.int64)
+    fh = hx[ok] - h0
+    sides = np.arange(8) % 2
+    h[ok] = irr[sides[ok], h0] * (1 - fh) + irr[sides[ok], h0 + 1] * fh
+    zr = np.empty(8)
+    P = np.empty(8)
+    for r in range(2):
+        q = X[2 * K * r : 2 * K * r + K]
+        w = X[2 * K * r + K : 2 * K * (r + 1)]
+        qd = V[2 * K * r : 2 * K * r + K]
+        aq = -ka["kqq"] * q + ka["kqw"] * w - ka["cq"] * qd
+        aw = -ka["kww"] * w + ka["kqw"] * q
+        f = zp @ (ka["kp"] * q + ka["cp"] * qd)
+        if ns:
+            f -= np.einsum("sn,sn->s", php, ka["kp"] * eta[pseg] + ka["cp"] * etad[pseg])
+            np.add.at(a_slab, pseg, f[:, None] * php)
+        aq -= zp.T @ f
+        wheels = np.arange(r, 8, 2)
+        zr[wheels] = zw[wheels] @ q
+        d = zv[wheels] - zr[wheels] + rdev[wheels] + h[wheels]
+        P[wheels] = np.where(d > 0, ka["c_h"] * np.abs(d) ** 1.5, 0.0)
+        aq += zw[wheels].T @ P[wheels]
+        A[2 * K * r : 2 * K * r + K] = aq
+        A[2 * K * r + K : 2 * K * (r + 1)] = aw
+    fv -= ka["bc"].T @ P
+    A[s0:v0] = a_slab.ravel()
+    A[v0:] = fv * ka["inv_mass"]
+    return A, P, zr
+
+
+def run_numpy(system: CoupledSystem, X: np.ndarray, V: np.ndarray, n_steps: int):
+    """The kernel's time loop in plain numpy (reference); returns the same outputs dict."""
+    num = system.scenario.numerics
+    dt, psi, phi, decim = num.dt, num.psi, num.phi, num.decimation
+    ka = system.kernel_arrays()
+    v0 = 4 * ka["K"] + ka["ns"] * ka["n_seg"]
+    n_out = n_steps // decim + 1
+    outs = _output_arrays(system)
+    for key in ("out_force", "out_box", "out_angle", "out_rail"):
+        outs[key] = np.zeros((n_out, 8))
+    X, V = X.copy(), V.copy()
+    A, P, zr = accelerations_numpy(system, X, V, 0.0)
+    A_prev = np.zeros_like(A)
+    in_loss = np.zeros(8, dtype=bool)
+    i_out = 0
+    for step in range(n_steps + 1):
+        outs["p_max"] = np.maximum(outs["p_max"], P)
+        outs["p_min"] = np.minimum(outs["p_min"], P)
+        lost = P == 0.0
+        outs["loss_steps"] += lost
+        outs["loss_events"] += lost & ~in_loss
+        in_loss = lost
+        if step % decim == 0 and i_out < n_out:
+            t = step * dt
+            outs["out_force"][i_out] = P
+            outs["out_rail"][i_out] = zr
+            outs["out_angle"][i_out] = ka["theta0"] + ka["speed"] * t / ka["radius"]
+            outs["out_box"][i_out] = ka["bb"] @ A[v0:]
+            i_out += 1
+        if step == n_steps:
+            break
+        if step == 0:
+            cx1, cx2, cv1, cv2 = 0.5 * dt * dt, 0.0, dt, 0.0
+        else:
+            cx1, cx2 = (0.5 + psi) * dt * dt, psi * dt * dt
+            cv1, cv2 = (1 + phi) * dt, phi * dt
+        X = X + V * dt + cx1 * A - cx2 * A_prev
+        V = V + cv1 * A - cv2 * A_prev
+        A_prev = A
+        A, P, zr = accelerations_numpy(system, X, V, (step + 1) * dt)
+    return outs, X, V
+
+
+def simulate(
+    scenario: Scenario | None = None,
+    roughness: WheelRoughness | None = None,
+    *,
+    speed_kmh: float = 300.0,
+    revolutions: float = 15.0,
+    rail_irregularity: RailIrregularity | None = None,
+    n_rail_modes: int | None = None,
+    kernel: str = "numba",
+):
+    """Simulate the vehicle running over the track at constant speed.
+
+    Parameters
+    ----------
+    scenario : Scenario, optional
+        Model parameters (default :class:`Scenario()`).
+    roughness : WheelRoughness, optional
+        Radius deviation of each wheel (default: smooth wheels).
+    speed_kmh : float
+        Running speed [km/h].
+    revolutions : float
+        Simulated distance in wheel revolutions (duration = revolutions·2πR/v).
+    rail_irregularity : RailIrregularity, optional
+    n_rail_modes : int, optional
+        Override the mode-count rule (for convergence studies).
+    kernel : {"numba", "numpy"}
+        ``"numpy"`` runs the plain-numpy reference (slow; for tests).
+
+    Returns
+    -------
+    SimulationResult
+    """
+    from wheelpoly_core.sim.results import SimulationResult
+
+    scenario = Scenario() if scenario is None else scenario
+    system = build_system(
+        scenario,
+        speed_kmh=speed_kmh,
+        revolutions=revolutions,
+        roughness=roughness,
+        rail_irregularity=rail_irregularity,
+        n_rail_modes=n_rail_modes,
+    )
+    X, V, p_static = initial_state(system)
+    if kernel == "numba":
+        outs, wall = run_compiled(system, X, V)
+    elif kernel == "numpy":
+        t0 = time.perf_counter()
+        outs, X, V = run_numpy(system, X, V, system.n_steps)
+        wall = time.perf_counter() - t0
+    else:
+        raise InvalidParameter("must be 'numba' or 'numpy'", field="kernel")
+    return SimulationResult.from_run(system, outs, wall, p_static, kernel, speed_kmh, revolutions)

@@ -1,0 +1,256 @@
+"""Result of a time-domain run: named output histories, run metadata, figures, recordings."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from wheelpoly_core.sim.vehicle import wheel_label
+
+__all__ = ["SimulationResult", "dominant_frequencies"]
+
+WHEELS = tuple(wheel_label(j) for j in range(8))
+QUANTITIES = {
+    "contact_force": ("N", "Contact force"),
+    "axlebox_acceleration": ("m/s²", "Axle-box vertical acceleration"),
+    "wheel_angle": ("rad", "Wheel angle at the contact"),
+    "rail_deflection": ("m", "Rail deflection under the wheel"),
+}
+
+
+def dominant_frequencies(
+    signal: np.ndarray, sample_rate_hz: float, n: int = 3, fmin_hz: float = 5.0
+) -> list[float]:
+    """The ``n`` strongest spectral peaks [Hz] of ``signal`` (mean removed, Hann window,
+    local maxima of the amplitude spectrum above ``fmin_hz``), strongest first."""
+    import scipy.signal
+
+    x = np.asarray(signal, dtype=float)
+    if x.size < 8 or np.ptp(x) == 0:
+        return []
+    x = (x - x.mean()) * np.hanning(x.size)
+    nfft = max(x.size, 1 << 14)
+    spec = np.abs(np.fft.rfft(x, nfft))
+    f = np.fft.rfftfreq(nfft, 1 / sample_rate_hz)
+    peaks, _ = scipy.signal.find_peaks(spec)
+    peaks = peaks[f[peaks] >= fmin_hz]
+    order = peaks[np.argsort(spec[peaks])[::-1]]
+    # keep peaks separated by more than the spectral resolution of the record
+    res = 2.0 * sample_rate_hz / signal.size
+    chosen: list[float] = []
+    for i in order:
+        if all(abs(f[i] - c) > res for c in chosen):
+            chosen.append(float(f[i]))
+        if len(chosen) == n:
+            break
+    return chosen
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """Outputs of :func:`wheelpoly_core.sim.simulate`.
+
+    Attributes
+    ----------
+    time : ndarray (n_out,)
+        Output times [s], sampled at ``metadata['output_rate_hz']``.
+    contact_force, axlebox_acceleration, wheel_angle, rail_deflection : ndarray (n_out, 8)
+        Per wheel / axle box, columns ``WHEELS`` = 1L, 1R, 2L, ... (wheelset 1 leads):
+        contact force [N], axle-box vertical acceleration [m/s², z down], wheel angle at the
+        contact [rad], rail deflection under the wheel [m, down].
+    max_contact_force, min_contact_force : ndarray (8,)
+        Extremes over every time step (not only the stored samples) [N].
+    contact_loss_steps, contact_loss_events : ndarray (8,)
+        Steps with P = 0 and number of separate losses of contact per wheel.
+    static_contact_force : ndarray (8,)
+        Contact forces of the solved static equilibrium at t = 0 [N].
+    metadata : dict
+        dt_s, n_steps, output_rate_hz, n_rail_modes, rail_length_m, n_pads, n_slab_modes,
+        n_wheelset_modes, wheelset_frequencies_hz, contact_losses, wall_time_s (kernel
+        alone), simulated_time_s, speed_kmh, revolutions, kernel, model_version, scenario.
+    """
+
+    time: np.ndarray
+    contact_force: np.ndarray
+    axlebox_acceleration: np.ndarray
+    wheel_angle: np.ndarray
+    rail_deflection: np.ndarray
+    max_contact_force: np.ndarray
+    min_contact_force: np.ndarray
+    contact_loss_steps: np.ndarray
+    contact_loss_events: np.ndarray
+    static_contact_force: np.ndarray
+    metadata: dict = field(default_factory=dict)
+
+    @classmethod
+    def from_run(cls, system, outs, wall, p_static, kernel, speed_kmh, revolutions):
+        from wheelpoly_core.sim.integrate import MODEL_VERSION
+
+        num = system.scenario.numerics
+        n_out = outs["out_force"].shape[0]
+        dt_out = num.dt * num.decimation
+        tr = system.track
+        meta = {
+            "dt_s": num.dt,
+            "n_steps": system.n_steps,
+            "output_rate_hz": num.output_rate_hz,
+            "n_rail_modes": tr.n_modes,
+            "rail_length_m": system.scenario.track.rail_length,
+            "n_pads": int(tr.pad_x.size),
+            "n_slab_modes": 0 if tr.slab is None else tr.slab.n_modes * tr.slab.n_segments,
+            "n_wheelset_modes": system.vehicle.n_wheelset_modes,
+            "wheelset_frequencies_hz": [float(f) for f in system.vehicle.wheelset_frequencies_hz],
+            "hertz_constant": system.c_h,
+            "contact_losses": int(outs["loss_events"].sum()),
+            "wall_time_s": float(wall),
+            "simulated_time_s": system.n_steps * num.dt,
+            "speed_kmh": float(speed_kmh),
+            "revolutions": float(revolutions),
+            "kernel": kernel,
+            "model_version": MODEL_VERSION,
+            "scenario": system.scenario.to_dict(),
+        }
+        return cls(
+            time=np.arange(n_out) * dt_out,
+            contact_force=outs["out_force"],
+            axlebox_acceleration=outs["out_box"],
+            wheel_angle=outs["out_angle"],
+            rail_deflection=outs["out_rail"],
+            max_contact_force=outs["p_max"],
+            min_contact_force=outs["p_min"],
+            contact_loss_steps=outs["loss_steps"],
+            contact_loss_events=outs["loss_events"],
+            static_contact_force=np.asarray(p_static, dtype=float),
+            metadata=meta,
+        )
+
+    @property
+    def sample_rate_hz(self) -> float:
+        return float(self.metadata["output_rate_hz"])
+
+    def contact_loss_fraction(self) -> np.ndarray:
+        """Fraction of time steps with P = 0, per wheel."""
+        return self.contact_loss_steps / (self.metadata["n_steps"] + 1)
+
+    def to_pandas(self):
+        """DataFrame indexed by ``time_s``, columns ``<quantity>_<wheel>`` (e.g.
+        ``contact_force_1L``)."""
+        import pandas as pd
+
+        cols = {}
+        for q in QUANTITIES:
+            arr = getattr(self, q)
+            for j, w in enumerate(WHEELS):
+                cols[f"{q}_{w}"] = arr[:, j]
+        return pd.DataFrame(cols, index=pd.Index(self.time, name="time_s"))
+
+    def wheel_summary(self, n_frequencies: int = 3) -> list[dict]:
+        """Per wheel: the CLI's ``wheels`` entries."""
+        frac = self.contact_loss_fraction()
+        out = []
+        for j in range(8):
+            out.append(
+                {
+                    "wheelset": j // 2 + 1,
+                    "side": "LR"[j % 2],
+                    "max_contact_force_kn": float(self.max_contact_force[j] / 1e3),
+                    "min_contact_force_kn": float(self.min_contact_force[j] / 1e3),
+                    "contact_loss_fraction": float(frac[j]),
+                    "contact_loss_events": int(self.contact_loss_events[j]),
+                    "dominant_frequencies_hz": dominant_frequencies(
+                        self.contact_force[:, j], self.sample_rate_hz, n_frequencies
+                    ),
+                }
+            )
+        return out
+
+    def run_summary(self) -> dict:
+        m = self.metadata
+        return {
+            "wall_time_s": m["wall_time_s"],
+            "dt_s": m["dt_s"],
+            "n_rail_modes": m["n_rail_modes"],
+            "rail_length_m": m["rail_length_m"],
+            "simulated_time_s": m["simulated_time_s"],
+            "output_rate_hz": m["output_rate_hz"],
+            "contact_losses": m["contact_losses"],
+            "n_wheelset_modes": m["n_wheelset_modes"],
+            "kernel": m["kernel"],
+            "model_version": m["model_version"],
+        }
+
+    def to_dict(self) -> dict:
+        """JSON-ready summary (no histories): ``wheels`` and ``run``."""
+        return {"wheels": self.wheel_summary(), "run": self.run_summary()}
+
+    # --- figures -----------------------------------------------------------------------
+    def plot_time_history(self, quantity: str = "contact_force", wheels=("1L", "1R")):
+        """plotly Figure of one quantity versus time for the named wheels."""
+        import plotly.graph_objects as go
+
+        unit, title = QUANTITIES[quantity]
+        scale = 1e-3 if quantity == "contact_force" else 1.0
+        unit = "kN" if quantity == "contact_force" else unit
+        arr = getattr(self, quantity)
+        fig = go.Figure()
+        for w in wheels:
+            j = WHEELS.index(w)
+            fig.add_trace(go.Scatter(x=self.time, y=arr[:, j] * scale, name=w, mode="lines"))
+        fig.update_layout(title=title, xaxis_title="time [s]", yaxis_title=f"{title} [{unit}]")
+        return fig
+
+    def plot_spectrum(self, quantity: str = "contact_force", wheels=("1L",)):
+        """plotly Figure of the amplitude spectrum (Hann window) of a quantity."""
+        import plotly.graph_objects as go
+
+        unit, title = QUANTITIES[quantity]
+        arr = getattr(self, quantity)
+        fig = go.Figure()
+        n = self.time.size
+        f = np.fft.rfftfreq(n, 1 / self.sample_rate_hz)
+        win = np.hanning(n)
+        for w in wheels:
+            x = arr[:, WHEELS.index(w)]
+            amp = 2 * np.abs(np.fft.rfft((x - x.mean()) * win)) / win.sum()
+            fig.add_trace(go.Scatter(x=f, y=amp, name=w, mode="lines"))
+        fig.update_layout(
+            title=f"{title}: amplitude spectrum",
+            xaxis_title="frequency [Hz]",
+            yaxis_title=f"amplitude [{unit}]",
+            yaxis_type="log",
+        )
+        return fig
+
+    # --- simulated recordings ----------------------------------------------------------
+    def axlebox_recording(self, box: str = "1L"):
+        """The simulated axle-box acceleration of ``box`` as an
+        :class:`~wheelpoly_core.axlebox.AxleboxRecording` (m/s², constant speed)."""
+        from wheelpoly_core.axlebox import AxleboxRecording
+
+        j = WHEELS.index(box)
+        return AxleboxRecording(
+            acceleration=np.ascontiguousarray(self.axlebox_acceleration[:, j]),
+            sample_rate_hz=self.sample_rate_hz,
+            speed_kmh=float(self.metadata["speed_kmh"]),
+            metadata={
+                "axle": j // 2 + 1,
+                "side": "LR"[j % 2],
+                "source": "simulated",
+                "model_version": self.metadata["model_version"],
+            },
+            unit="m/s2",
+        )
+
+    def write_axlebox(self, box: str = "1L", fmt: str = "csv") -> bytes:
+        """The simulated recording of ``box`` as CSV or Parquet bytes (axle-box format)."""
+        from wheelpoly_core import formats
+
+        rec = self.axlebox_recording(box)
+        if fmt == "csv":
+            return formats.write_axlebox_csv(rec)
+        if fmt == "parquet":
+            return formats.write_axlebox_parquet(rec)
+        from wheelpoly_core.errors import InvalidParameter
+
+        raise InvalidParameter("must be 'csv' or 'parquet'", field="fmt")

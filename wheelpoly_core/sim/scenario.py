@@ -1,0 +1,449 @@
+"""Parameters of the coupled vehicle/track model as frozen, documented dataclasses.
+
+A :class:`Scenario` bundles :class:`Vehicle`, :class:`Wheelset`, :class:`Track`,
+:class:`Contact` and :class:`Numerics`.  The defaults describe a high-speed EMU on slab track
+(``physics.md`` §1-4); every value not fixed by that note is cited where it is defined.
+Scenarios round-trip through JSON (:meth:`Scenario.to_json`, :meth:`Scenario.from_json`) and
+single values are changed with :meth:`Scenario.with_overrides`::
+
+    >>> s = Scenario().with_overrides({"track.pad_stiffness": 120e6})
+    >>> s.track.pad_stiffness
+    120000000.0
+
+Units are SI throughout; z is vertical, positive downwards; x runs along the track.
+
+Sources of values not fixed by ``physics.md``
+---------------------------------------------
+.. [CRH6] "Performance Analysis of Prefabricated Steel-Spring Floating-Slab Track and Its
+   Application to Urban Express Rail Transit", Advances in Civil Engineering 2020, 4515319,
+   Table 1 (CRH6 EMU: car body 37.2 t, pitch 1426.8 t m², roll 107.6 t m²; bogie frame
+   2.70 t, pitch 1.48 t m², roll 2.19 t m²; air-spring lateral span 2.02 m; bogie centres
+   17.5 m, wheelbase 2.5 m, rolling-circle diameter 860 mm).
+.. [SV2020] "Study on Steady-State Responses of High-Speed Vehicle Using Infinite Long Track
+   Model", Shock and Vibration 2020, 6878252, Table 2 (secondary vertical stiffness
+   0.24 MN/m and damping 25 kN s/m per air spring, primary vertical damping 10.5 kN s/m).
+.. [SV2014] "Numerical Simulation of Vertical Random Vibration of Train-Slab Track-Bridge
+   Interaction System by PEM", Shock and Vibration 2014, 304219, Table 2 (CA-mortar layer
+   under a slab carrying both rails: 2 x 1.5e9 N/m² stiffness and 2 x 8.3e4 N s/m² damping
+   per unit length of slab).
+.. [EN13674] EN 13674-1, 60E1 rail profile: crown radius 300 mm (transverse rail-head
+   radius used in the Hertz contact).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from wheelpoly_core.errors import InvalidParameter
+from wheelpoly_core.sim.wheelset import WheelsetFE
+
+__all__ = ["Contact", "Numerics", "Scenario", "Track", "Vehicle", "Wheelset"]
+
+
+def _check(obj: Any, positive: tuple[str, ...] = (), nonnegative: tuple[str, ...] = ()) -> None:
+    prefix = type(obj).__name__.lower()
+    for name in positive:
+        v = getattr(obj, name)
+        if v is not None and not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+            raise InvalidParameter(
+                f"must be a finite number > 0, got {v!r}", field=f"{prefix}.{name}"
+            )
+    for name in nonnegative:
+        v = getattr(obj, name)
+        if v is not None and not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
+            raise InvalidParameter(
+                f"must be a finite number >= 0, got {v!r}", field=f"{prefix}.{name}"
+            )
+
+
+@dataclass(frozen=True)
+class Track:
+    """Two rails (Timoshenko beams, simply supported) on discrete pads on slab segments.
+
+    Attributes
+    ----------
+    rail_youngs_modulus, rail_shear_modulus : float
+        E = 2.059e11 Pa, G = 7.9e10 Pa (60 kg/m rail, physics.md §1).
+    rail_density : float
+        ρ = 7850 kg/m³.
+    rail_area, rail_inertia : float
+        A = 7.745e-3 m², I = 3.217e-5 m⁴.
+    rail_mass_per_length : float
+        m = 60.64 kg/m.
+    rail_shear_coefficient : float
+        Timoshenko shear coefficient κ = 0.4.
+    rail_length : float
+        L_r [m], default 100 m; both ends simply supported.
+    rail_max_mode_frequency : float
+        Mode-count rule: K is the smallest number of modes whose highest bending frequency
+        lies above this value [Hz] (default 3000).
+    rail_modal_damping : float
+        Viscous damping ratio of every rail bending mode (default 0: the pads damp the rail).
+    sleeper_spacing : float
+        Pad (fastener) spacing d [m], 0.63.
+    first_pad_position : float or None
+        x of the first pad [m]; None puts it at d/2.
+    pad_stiffness, pad_damping : float
+        k_pad = 20 MN/m, c_pad = 30 kN s/m per pad.
+    rigid_slab : bool
+        True: pads on rigid ground (validation option).
+    slab_length, slab_width, slab_thickness : float
+        Slab segment 6.5 m x 2.5 m x 0.3 m, laid end to end from x = 0.
+    slab_youngs_modulus, slab_density : float
+        Concrete, 3.6e10 Pa, 2500 kg/m³.
+    slab_max_mode_frequency : float
+        Free-free slab bending modes up to this frequency are kept [Hz] (400); the rigid
+        bounce and pitch are always kept.
+    cam_stiffness, cam_damping : float
+        CA-mortar layer under the slab, per unit length of slab: 3.0e9 N/m² and
+        1.66e5 N s/m² [SV2014] (continuous, uniform).
+    """
+
+    rail_youngs_modulus: float = 2.059e11
+    rail_shear_modulus: float = 7.9e10
+    rail_density: float = 7850.0
+    rail_area: float = 7.745e-3
+    rail_inertia: float = 3.217e-5
+    rail_mass_per_length: float = 60.64
+    rail_shear_coefficient: float = 0.4
+    rail_length: float = 100.0
+    rail_max_mode_frequency: float = 3000.0
+    rail_modal_damping: float = 0.0
+    sleeper_spacing: float = 0.63
+    first_pad_position: float | None = None
+    pad_stiffness: float = 20e6
+    pad_damping: float = 30e3
+    rigid_slab: bool = False
+    slab_length: float = 6.5
+    slab_width: float = 2.5
+    slab_thickness: float = 0.3
+    slab_youngs_modulus: float = 3.6e10
+    slab_density: float = 2500.0
+    slab_max_mode_frequency: float = 400.0
+    cam_stiffness: float = 3.0e9
+    cam_damping: float = 1.66e5
+
+    def __post_init__(self) -> None:
+        _check(
+            self,
+            positive=(
+                "rail_youngs_modulus",
+                "rail_shear_modulus",
+                "rail_density",
+                "rail_area",
+                "rail_inertia",
+                "rail_mass_per_length",
+                "rail_shear_coefficient",
+                "rail_length",
+                "rail_max_mode_frequency",
+                "sleeper_spacing",
+                "pad_stiffness",
+                "slab_length",
+                "slab_width",
+                "slab_thickness",
+                "slab_youngs_modulus",
+                "slab_density",
+                "slab_max_mode_frequency",
+                "cam_stiffness",
+            ),
+            nonnegative=("rail_modal_damping", "pad_damping", "cam_damping", "first_pad_position"),
+        )
+        if self.first_pad_position is not None and self.first_pad_position >= self.rail_length:
+            raise InvalidParameter("must lie on the rail", field="track.first_pad_position")
+
+    @property
+    def pad_x0(self) -> float:
+        """Position of the first pad [m]."""
+        return (
+            0.5 * self.sleeper_spacing
+            if self.first_pad_position is None
+            else self.first_pad_position
+        )
+
+
+@dataclass(frozen=True)
+class Wheelset:
+    """Wheelset: rolling radius, flexibility switch and the 1-D FE model of
+    :mod:`wheelpoly_core.sim.wheelset`.
+
+    The rigid bounce/roll DOFs use the FE model's total mass and roll inertia (also with
+    ``flexible=False``), so rigid and flexible runs differ only by the bending modes.
+
+    Attributes
+    ----------
+    wheel_radius : float
+        Nominal rolling radius R [m], 0.43 (physics.md §2).
+    flexible : bool
+        Add the free-free bending modes up to ``max_mode_frequency`` (default True).
+    max_mode_frequency : float
+        Highest wheelset bending mode kept [Hz] (2500, physics.md §2).
+    fe : WheelsetFE
+        Geometry and materials of the FE model (contact points at ±fe.contact_y_m, axle
+        boxes at ±fe.axlebox_y_m).
+    """
+
+    wheel_radius: float = 0.43
+    flexible: bool = True
+    max_mode_frequency: float = 2500.0
+    fe: WheelsetFE = field(default_factory=WheelsetFE)
+
+    def __post_init__(self) -> None:
+        if isinstance(self.fe, dict):
+            object.__setattr__(self, "fe", WheelsetFE(**self.fe))
+        _check(self, positive=("wheel_radius", "max_mode_frequency"))
+
+
+@dataclass(frozen=True)
+class Vehicle:
+    """One car: car body and two bogie frames (bounce, pitch, roll) on linear suspensions.
+
+    Attributes
+    ----------
+    car_body_mass : float
+        [kg]; 37 578 kg, i.e. [CRH6]'s 37.2 t adjusted so that the static wheel load is the
+        60 kN of physics.md §2 with the default wheelset FE mass (1488 kg) and bogie frames.
+    car_body_pitch_inertia, car_body_roll_inertia : float
+        1.4268e6 and 1.076e5 kg m² [CRH6].
+    bogie_mass, bogie_pitch_inertia, bogie_roll_inertia : float
+        2700 kg, 1480 kg m², 2190 kg m² [CRH6].
+    primary_stiffness, primary_damping : float
+        Per axle box: 0.9 MN/m (physics.md §2), 10.5 kN s/m [SV2020].
+    secondary_stiffness, secondary_damping : float
+        Per air spring: 0.24 MN/m, 25 kN s/m [SV2020].
+    bogie_centre_distance, bogie_wheelbase : float
+        17.5 m and 2.5 m (physics.md §2, [CRH6]).
+    secondary_semi_spacing : float
+        Half the lateral air-spring span, 1.01 m [CRH6].
+    gravity : float
+        9.81 m/s².
+    """
+
+    car_body_mass: float = 37578.0
+    car_body_pitch_inertia: float = 1.4268e6
+    car_body_roll_inertia: float = 1.076e5
+    bogie_mass: float = 2700.0
+    bogie_pitch_inertia: float = 1480.0
+    bogie_roll_inertia: float = 2190.0
+    primary_stiffness: float = 0.9e6
+    primary_damping: float = 10.5e3
+    secondary_stiffness: float = 0.24e6
+    secondary_damping: float = 25e3
+    bogie_centre_distance: float = 17.5
+    bogie_wheelbase: float = 2.5
+    secondary_semi_spacing: float = 1.01
+    gravity: float = 9.81
+
+    def __post_init__(self) -> None:
+        _check(
+            self,
+            positive=(
+                "car_body_mass",
+                "car_body_pitch_inertia",
+                "car_body_roll_inertia",
+                "bogie_mass",
+                "bogie_pitch_inertia",
+                "bogie_roll_inertia",
+                "primary_stiffness",
+                "secondary_stiffness",
+                "bogie_centre_distance",
+                "bogie_wheelbase",
+                "secondary_semi_spacing",
+            ),
+            nonnegative=("primary_damping", "secondary_damping", "gravity"),
+        )
+        if self.bogie_wheelbase >= self.bogie_centre_distance:
+            raise InvalidParameter(
+                "must be smaller than vehicle.bogie_centre_distance",
+                field="vehicle.bogie_wheelbase",
+            )
+
+
+@dataclass(frozen=True)
+class Contact:
+    """Normal wheel/rail contact (Hertz).
+
+    Attributes
+    ----------
+    youngs_modulus, poisson_ratio : float
+        Wheel and rail steel, 2.06e11 Pa and 0.3.
+    rail_transverse_radius : float
+        Rail-head crown radius [m], 0.30 [EN13674].
+    wheel_transverse_radius : float or None
+        Transverse tread radius [m]; None = straight (conical) tread.
+    hertz_constant : float or None
+        C_H [N/m^1.5] to use instead of the Hertz-theory value (None: from the theory).
+    """
+
+    youngs_modulus: float = 2.06e11
+    poisson_ratio: float = 0.3
+    rail_transverse_radius: float = 0.30
+    wheel_transverse_radius: float | None = None
+    hertz_constant: float | None = None
+
+    def __post_init__(self) -> None:
+        _check(
+            self,
+            positive=(
+                "youngs_modulus",
+                "rail_transverse_radius",
+                "wheel_transverse_radius",
+                "hertz_constant",
+            ),
+        )
+        if not 0 <= self.poisson_ratio < 0.5:
+            raise InvalidParameter("must lie in [0, 0.5)", field="contact.poisson_ratio")
+
+
+@dataclass(frozen=True)
+class Numerics:
+    """Time integration settings.
+
+    Attributes
+    ----------
+    dt : float
+        Fixed time step [s], 2e-5 (must be ≤ 2e-5 and inside the explicit stability limit).
+    output_rate_hz : float
+        Rate of the stored output histories [Hz] (10 kHz); 1/(rate·dt) must be an integer.
+        Peak and minimum contact forces are tracked at every step regardless.
+    psi, phi : float
+        Parameters of Zhai's explicit two-step method (0.5, 0.5).
+    end_margin : float
+        Smallest allowed distance between a wheel and a rail end [m] (4 m ≈ 4/β).
+    start_position : float or None
+        x of the leading wheelset at t = 0 [m]; None puts the rear wheelset at
+        ``end_margin`` from the rail start.
+    """
+
+    dt: float = 2e-5
+    output_rate_hz: float = 10_000.0
+    psi: float = 0.5
+    phi: float = 0.5
+    end_margin: float = 4.0
+    start_position: float | None = None
+
+    def __post_init__(self) -> None:
+        _check(
+            self, positive=("dt", "output_rate_hz", "start_position"), nonnegative=("end_margin",)
+        )
+        if self.dt > 2e-5 * (1 + 1e-12):
+            raise InvalidParameter("must be <= 2e-5 s", field="numerics.dt")
+        ratio = 1.0 / (self.output_rate_hz * self.dt)
+        if ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-6:
+            raise InvalidParameter(
+                f"1/(output_rate_hz*dt) = {ratio:.6g} must be a whole number >= 1",
+                field="numerics.output_rate_hz",
+            )
+        if not (0 <= self.psi <= 1 and 0 <= self.phi <= 1):
+            raise InvalidParameter("psi and phi must lie in [0, 1]", field="numerics.psi")
+
+    @property
+    def decimation(self) -> int:
+        """Time steps per stored output sample."""
+        return round(1.0 / (self.output_rate_hz * self.dt))
+
+
+_SECTIONS = {
+    "vehicle": Vehicle,
+    "wheelset": Wheelset,
+    "track": Track,
+    "contact": Contact,
+    "numerics": Numerics,
+}
+
+
+def _coerce(value: Any, current: Any, name: str) -> Any:
+    if isinstance(value, str):
+        try:
+            value = json.loads(value)
+        except json.JSONDecodeError:
+            pass
+    if isinstance(current, bool):
+        if isinstance(value, str) and value.lower() in {"true", "false"}:
+            return value.lower() == "true"
+        if not isinstance(value, bool):
+            raise InvalidParameter(f"expected true/false, got {value!r}", field=name)
+        return value
+    if isinstance(current, float) or (current is None and isinstance(value, int | float)):
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise InvalidParameter(f"expected a number, got {value!r}", field=name)
+        return float(value)
+    return value
+
+
+def _replace_path(obj: Any, path: list[str], value: Any, full: str) -> Any:
+    names = {f.name for f in dataclasses.fields(obj)}
+    if path[0] not in names:
+        raise InvalidParameter(
+            f"unknown parameter '{path[0]}' (known: {', '.join(sorted(names))})", field=full
+        )
+    current = getattr(obj, path[0])
+    if len(path) == 1:
+        new = _coerce(value, current, full)
+    elif dataclasses.is_dataclass(current):
+        new = _replace_path(current, path[1:], value, full)
+    else:
+        raise InvalidParameter(f"'{path[0]}' has no sub-parameters", field=full)
+    return dataclasses.replace(obj, **{path[0]: new})
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """All parameters of one simulation (defaults: high-speed EMU on slab track)."""
+
+    vehicle: Vehicle = field(default_factory=Vehicle)
+    wheelset: Wheelset = field(default_factory=Wheelset)
+    track: Track = field(default_factory=Track)
+    contact: Contact = field(default_factory=Contact)
+    numerics: Numerics = field(default_factory=Numerics)
+
+    def to_dict(self) -> dict:
+        """JSON-ready nested dict of plain types."""
+        return json.loads(json.dumps(dataclasses.asdict(self)))
+
+    @classmethod
+    def from_dict(cls, data: dict) -> Scenario:
+        """Inverse of :meth:`to_dict`; missing keys take their defaults, unknown keys raise."""
+        if not isinstance(data, dict):
+            raise InvalidParameter("expected an object", field="scenario")
+        unknown = set(data) - set(_SECTIONS)
+        if unknown:
+            raise InvalidParameter(f"unknown section(s) {sorted(unknown)}", field="scenario")
+        parts = {}
+        for name, klass in _SECTIONS.items():
+            sub = data.get(name, {})
+            known = {f.name for f in dataclasses.fields(klass)}
+            bad = set(sub) - known
+            if bad:
+                raise InvalidParameter(f"unknown parameter(s) {sorted(bad)}", field=name)
+            parts[name] = klass(**sub)
+        return cls(**parts)
+
+    def to_json(self, indent: int | None = 2) -> str:
+        """The scenario as JSON text."""
+        return json.dumps(self.to_dict(), indent=indent)
+
+    @classmethod
+    def from_json(cls, text: str | bytes) -> Scenario:
+        """Load a scenario written by :meth:`to_json`."""
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise InvalidParameter(
+                f"not valid JSON: {exc.msg}", field="scenario", line=exc.lineno
+            ) from None
+        return cls.from_dict(data)
+
+    def with_overrides(self, overrides: dict[str, Any]) -> Scenario:
+        """A copy with dotted-path values replaced, e.g. ``{"track.pad_stiffness": 120e6}``
+        or ``{"wheelset.fe.wheel_mass_kg": 380}``; string values are parsed as JSON."""
+        out: Any = self
+        for key, value in overrides.items():
+            path = key.split(".")
+            if len(path) < 2:
+                raise InvalidParameter("expected section.parameter", field=key)
+            out = _replace_path(out, path, value, key)
+        return out
