@@ -174,20 +174,28 @@ def wheel_key(item: Any) -> tuple:
     return tuple(vals)
 
 
-def _mileage(item: Any) -> float:
-    for key in ("mileage_since_reprofiling_km", "mileage_km"):
-        v = _get(item, key)
-        if v is None:
-            v = _get(_get(item, "metadata", {}) or {}, key)
-        if v is not None:
-            v = float(v)
-            if not math.isfinite(v):
-                raise InvalidParameter("mileage is not finite", field=key)
-            return v
-    raise InvalidParameter(
-        "record has no 'mileage_since_reprofiling_km' (or 'mileage_km')",
-        field="mileage_since_reprofiling_km",
-    )
+def _number(item: Any, key: str) -> float | None:
+    v = _get(item, key)
+    if v is None:
+        v = _get(_get(item, "metadata", {}) or {}, key)
+    if v is None:
+        return None
+    v = float(v)
+    if not math.isfinite(v):
+        raise InvalidParameter("mileage is not finite", field=key)
+    return v
+
+
+def _mileages(item: Any) -> tuple[float | None, float | None]:
+    """(mileage since re-profiling, total mileage) [km]; at least one must be given."""
+    since = _number(item, "mileage_since_reprofiling_km")
+    total = _number(item, "mileage_km")
+    if since is None and total is None:
+        raise InvalidParameter(
+            "record has no 'mileage_since_reprofiling_km' (or 'mileage_km')",
+            field="mileage_since_reprofiling_km",
+        )
+    return since, total
 
 
 def _interval(item: Any):
@@ -213,18 +221,28 @@ def pair_by_mileage(
 ) -> list[Pair]:
     """Pair each recording with the profile of the same wheel nearest in mileage.
 
-    Rule: same wheel position (:func:`wheel_key`); when both carry a ``reprofiling_id``, the
-    same re-profiling interval; mileage since re-profiling (``mileage_since_reprofiling_km``,
-    else ``mileage_km``) within ±*tolerance_km*; among those the nearest (ties: the profile
-    measured earlier, i.e. the smaller mileage).  A profile may serve several recordings
-    (one depot measurement, many runs); recordings without a partner are left out.
+    Rule:
+
+    1. same wheel position (:func:`wheel_key`);
+    2. same re-profiling interval: equal ``reprofiling_id`` when both carry one; and when
+       both carry the total ``mileage_km`` as well as ``mileage_since_reprofiling_km``, the two
+       differences must agree within *tolerance_km* (a profile 1 000 km after the previous
+       turning is not a partner of a recording 1 000 km after the next one);
+    3. Δ = profile − recording mileage since re-profiling (the total mileage when either
+       lacks it), |Δ| ≤ *tolerance_km*;
+    4. the smallest |Δ| wins; a tie goes to the profile measured earlier (smaller mileage).
+
+    A profile may serve several recordings (one depot measurement, many runs); recordings
+    without a partner are left out.
 
     Parameters
     ----------
     recordings, profiles : iterables of dicts or objects
-        Plain records; no database.
+        Plain records with the wheel position, ``mileage_since_reprofiling_km`` and/or
+        ``mileage_km`` (keys, attributes or a ``metadata`` mapping), optional
+        ``reprofiling_id``; no database.
     tolerance_km : float
-        Largest mileage difference accepted [km].
+        Largest mileage difference accepted [km] (default 2 000 km).
 
     Returns
     -------
@@ -232,20 +250,29 @@ def pair_by_mileage(
     """
     if not (math.isfinite(tolerance_km) and tolerance_km >= 0):
         raise InvalidParameter("must be a non-negative distance", field="tolerance_km")
-    by_wheel: dict[tuple, list[tuple[float, Any]]] = {}
+    by_wheel: dict[tuple, list[tuple[tuple, Any, Any]]] = {}
     for p in profiles:
-        by_wheel.setdefault(wheel_key(p), []).append((_mileage(p), p))
+        by_wheel.setdefault(wheel_key(p), []).append((_mileages(p), _interval(p), p))
     out = []
     for rec in recordings:
         key = wheel_key(rec)
-        m = _mileage(rec)
+        r_since, r_total = _mileages(rec)
         iv = _interval(rec)
         best = None
-        for pm, p in by_wheel.get(key, ()):
-            piv = _interval(p)
+        for (p_since, p_total), piv, p in by_wheel.get(key, ()):
             if iv is not None and piv is not None and iv != piv:
                 continue
-            d = pm - m
+            if r_since is not None and p_since is not None:
+                d = p_since - r_since
+                if r_total is not None and p_total is not None:
+                    if abs((p_total - r_total) - d) > tolerance_km:
+                        continue  # another re-profiling interval
+                pm = p_since
+            elif r_total is not None and p_total is not None:
+                d = p_total - r_total
+                pm = p_total
+            else:
+                continue  # no common mileage measure
             if abs(d) > tolerance_km:
                 continue
             if best is None or (abs(d), pm) < (abs(best[0]), best[1]):

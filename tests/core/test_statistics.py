@@ -171,3 +171,18 @@ def test_left_right_correlation_per_order():
         left_right({("T", 1, 1, "L"): {5: 1.0}, ("T", 1, 1, "R"): {5: 2.0}}, orders=[5])
     with pytest.raises(InvalidParameter):
         left_right({("T", 1, 1, "X"): {5: 1.0}})
+
+
+def test_pairing_refuses_a_profile_from_another_reprofiling_interval():
+    base = {"trainset": "T", "car": 1, "axle": 1, "side": "L"}
+    # recording 1 000 km after the 2nd turning (total 51 000 km); the only profile with the
+    # same mileage since re-profiling is from the 1st interval (total 1 000 km)
+    rec = {**base, "mileage_since_reprofiling_km": 1000, "mileage_km": 51_000}
+    old = {**base, "mileage_since_reprofiling_km": 1000, "mileage_km": 1_000, "name": "old"}
+    new = {**base, "mileage_since_reprofiling_km": 2500, "mileage_km": 52_500, "name": "new"}
+    assert pair_by_mileage([rec], [old], tolerance_km=2000) == []
+    (pair,) = pair_by_mileage([rec], [old, new], tolerance_km=2000)
+    assert pair.profile["name"] == "new" and pair.delta_km == 1500.0
+    # without mileage since re-profiling on one side, the total mileage is compared
+    (pair,) = pair_by_mileage([{**base, "mileage_km": 52_000}], [old, new], tolerance_km=600)
+    assert pair.profile["name"] == "new" and pair.delta_km == 500.0
