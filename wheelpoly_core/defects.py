@@ -13,7 +13,8 @@ Detection (:func:`detect_flats`) works on the order-1-removed, closure-corrected
    (each run below −threshold/2 that reaches −threshold, widened by half its length + 3
    samples on each side), iterating three times (the first pass uses all samples);
 2. the residual r − baseline has a dip where it falls below −threshold, with
-   threshold = max(``min_depth_um`` (50 µm), ``k_sigma``·σ_robust), σ_robust = 1.4826·MAD;
+   threshold = max(``min_depth_um`` (50 µm), ``k_sigma``·σ_robust), σ_robust = 1.4826·MAD
+   of the first (unmasked) residual;
 3. per dip: depth D = −min(residual); the width w_f where the residual is below −f·D
    (f = ``depth_fraction``, default 0.5; crossings linearly interpolated); the length is the
    haversine-equivalent L_f = w_f / (1 − arccos(1 − 2f)/π)  (= 2·w_0.5 for f = ½);
@@ -103,6 +104,13 @@ def _design(n: int, order: int) -> np.ndarray:
     return a
 
 
+@lru_cache(maxsize=8)
+def _gram(n: int, order: int) -> np.ndarray:
+    g = np.diag(np.concatenate(([float(n)], np.full(2 * order, n / 2.0))))
+    g.setflags(write=False)
+    return g
+
+
 def _masked_fit(r: np.ndarray, mask: np.ndarray, order: int) -> np.ndarray:
     """Least-squares Fourier series (orders 0..order) fitted to the samples outside *mask*.
 
@@ -111,9 +119,9 @@ def _masked_fit(r: np.ndarray, mask: np.ndarray, order: int) -> np.ndarray:
     """
     n = r.shape[0]
     a = _design(n, order)
-    gram = np.diag(np.r_[n, np.full(2 * order, n / 2.0)])
+    gram = _gram(n, order)
     spec = np.fft.rfft(r)[: order + 1]
-    atr = np.r_[spec.real[0], spec.real[1:], -spec.imag[1:]]
+    atr = np.concatenate((spec.real, -spec.imag[1:]))
     am = a[mask]
     coef = np.linalg.solve(gram - am.T @ am, atr - am.T @ r[mask])
     return a @ coef
@@ -177,11 +185,12 @@ def detect_flats(
     order = int(min(baseline_order, n // 4))
     base = _lowpass(r, order)
     resid = r - base
-    thr = min_depth_um
+    # robust noise scale of the first residual (MAD; the dips are too short to move it)
+    med = np.median(resid)
+    sigma = 1.4826 * float(np.median(np.abs(resid - med)))
+    thr = max(min_depth_um, k_sigma * sigma)
+    previous = None
     for _ in range(iterations):
-        med = np.median(resid)
-        sigma = 1.4826 * np.median(np.abs(resid - med))
-        thr = max(min_depth_um, k_sigma * sigma)
         core = resid < -thr
         if not core.any():
             break
@@ -191,6 +200,9 @@ def detect_flats(
             if core[idx].any():
                 grow = ln // 2 + 3
                 mask[np.arange(s - grow, s + ln + grow) % n] = True
+        if previous is not None and np.array_equal(mask, previous):
+            break  # converged
+        previous = mask
         base = _masked_fit(r, mask, order)
         resid = r - base
     flats = []

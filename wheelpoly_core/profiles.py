@@ -19,6 +19,7 @@ References
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -297,6 +298,7 @@ def require_full_revolution(check: RevolutionCheck) -> None:
         )
 
 
+@lru_cache(maxsize=16)
 def ramp_response(n_samples: int) -> np.ndarray:
     """One-sided DFT of the unit closure ramp u_k = k/N, k = 0 … N−1 (orders 0 … N//2).
 
@@ -306,6 +308,7 @@ def ramp_response(n_samples: int) -> np.ndarray:
     with np.errstate(divide="ignore", invalid="ignore"):
         u = -1.0 / (1.0 - np.exp(-2j * np.pi * n / n_samples))
     u[0] = (n_samples - 1) / 2
+    u.setflags(write=False)
     return u
 
 

@@ -257,17 +257,19 @@ def third_octave(
         shortest_mm = 2.0 * dx * half
     exact, nominal = band_centres_mm(longest_mm * 1.0001, shortest_mm * 0.9999)
     ms = mean_squares(spectrum, n_samples)
-    n = np.arange(ms.shape[0])
-    k_lo_bin = (n - 0.5) / c
-    k_hi_bin = (n + 0.5) / c
-    k_lo_bin[0] = 0.0
-    k_hi_bin[-1] = min(k_hi_bin[-1], n[-1] / c) if n_samples % 2 == 0 else k_hi_bin[-1]
-    width = np.maximum(k_hi_bin - k_lo_bin, 1e-300)
-    band_ms = np.empty(exact.shape[0])
-    for j, lam in enumerate(exact):
-        lo, hi = 1.0 / (lam * half), half / lam
-        overlap = np.clip(np.minimum(k_hi_bin, hi) - np.maximum(k_lo_bin, lo), 0.0, None)
-        band_ms[j] = float(np.sum(ms[1:] * (overlap[1:] / width[1:])))
+    ms[0] = 0.0
+    # narrow band n spreads ms_n uniformly over [(n − ½)/C, (n + ½)/C] (the last one, for
+    # even N, ends at the Nyquist wavenumber): the cumulative energy is piecewise linear in
+    # k, and a band's energy is its difference between the band edges (edge sharing).
+    n = ms.shape[0]
+    k_edges = (np.arange(n + 1) - 0.5) / c
+    k_edges[0] = 0.0
+    if n_samples % 2 == 0:
+        k_edges[-1] = (n - 1) / c
+    cum = np.concatenate(([0.0], np.cumsum(ms)))
+    lo = 1.0 / (exact * half)
+    hi = half / exact
+    band_ms = np.interp(hi, k_edges, cum) - np.interp(lo, k_edges, cum)
     with np.errstate(divide="ignore"):
         lv = 10.0 * np.log10(band_ms)
     return ThirdOctaveSpectrum(nominal, exact, lv, band_ms, dict(processing or {}))

@@ -148,6 +148,7 @@ BAD = [
     ("absurd magnitude", dat(with_row(2, "2\t25000,0\t"), 40), "radius_deviation_um", 9),
     ("unit line", dat(GOOD, 40, unit=b"[mm] [mm]"), "units", 6),
     ("one column", dat(with_row(4, "4"), 40), None, 11),
+    ("1 + 3 columns", dat([*GOOD[:4], "4", "5\t1,0\t2,0", *GOOD[6:]], 40), None, 11),
     ("bad date", dat(GOOD, 40, date=b"2023-08-10"), "H04", 2),
     ("too few", dat(GOOD[:5], 5), "radius_deviation_um", None),
     ("no data section", b"[HEADER]\r\nH01=Project No.:\t1\r\n", "[MeasurementData]", None),

@@ -52,6 +52,7 @@ DAT_HEADER_FIELDS = {
 }
 _NUMERIC_HEADER = {"base_distance_mm", "trace_offset_mm"}
 _HEADER_RE = re.compile(r"^(H\d\d)=([^:\t]*):?\t?(.*)$")
+_ROWS_RE = re.compile(r"(?:[^\s]+\t[^\s]+\t?\n)*[^\s]+\t[^\s]+\t?")
 _MU = ("µ", "μ", "u")  # micro sign, Greek mu (what GBK A6 CC decodes to), ASCII
 
 
@@ -188,6 +189,41 @@ def _read_dat(text: str) -> RoughnessProfile:
     body = lines[data_start:]
     while body and not body[-1].strip():
         body.pop()
+    fast = _fast_rows(body)
+    if fast is not None:
+        pos, val = fast
+        where = np.arange(data_start + 1, data_start + 1 + len(body))
+    else:
+        pos, val, where = _slow_rows(body, data_start)
+    if isinstance(meta.get("declared_points"), int) and meta["declared_points"] != len(pos):
+        raise InvalidProfile(
+            f"header declares {meta['declared_points']} points but the data has {len(pos)} rows",
+            field="H11",
+            line=_header_line(lines, "declared_points"),
+        )
+    return make_profile(pos, val, metadata=meta, lines=where)
+
+
+def _fast_rows(body: list[str]):
+    """All rows at once when every row is exactly 'number<TAB>number[<TAB>]'; else None."""
+    if not body:
+        return None
+    block = "\n".join(body).replace(",", ".")
+    tokens = block.split()
+    if len(tokens) != 2 * len(body) or block.count("\n") != len(body) - 1:
+        return None
+    try:
+        arr = np.array(tokens, dtype=float).reshape(-1, 2)
+    except ValueError:
+        return None
+    # each line must hold exactly two tab-separated tokens (a 1-token and a 3-token line
+    # would otherwise pass the totals above)
+    if _ROWS_RE.fullmatch(block) is None:
+        return None
+    return arr[:, 0], arr[:, 1]
+
+
+def _slow_rows(body: list[str], data_start: int):
     pos, val, where = [], [], []
     for k, row in enumerate(body):
         ln = data_start + k + 1
@@ -201,13 +237,7 @@ def _read_dat(text: str) -> RoughnessProfile:
         pos.append(_number(cells[0], field="position_mm", line=ln))
         val.append(_number(cells[1], field="radius_deviation_um", line=ln))
         where.append(ln)
-    if isinstance(meta.get("declared_points"), int) and meta["declared_points"] != len(pos):
-        raise InvalidProfile(
-            f"header declares {meta['declared_points']} points but the data has {len(pos)} rows",
-            field="H11",
-            line=_header_line(lines, "declared_points"),
-        )
-    return make_profile(pos, val, metadata=meta, lines=where)
+    return pos, val, where
 
 
 def _header_line(lines: list[str], name: str) -> int | None:
