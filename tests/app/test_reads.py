@@ -62,8 +62,8 @@ def test_wheel_profiles_and_recordings(client, auth):
 def test_history_since_reprofiling(client, auth):
     h = auth("reader")
     _profile(client, auth, 40.0, mileage_km=100_000)  # before the turning: left out
-    rp = client.post(f"{W}/reprofilings", json={"done_at": "2026-06-01T00:00:00Z",
-                     "mileage_km": 110_000, "radius_m": 0.43}, headers=auth("uploader"))  # fmt: skip
+    turning = {"done_at": "2026-06-01T00:00:00Z", "mileage_km": 110_000, "radius_m": 0.43}
+    rp = client.post(f"{W}/reprofilings", json=turning, headers=auth("uploader"))
     assert rp.status_code == 201
     for i, a in enumerate((5.0, 10.0, 20.0)):
         _profile(client, auth, a, mileage_km=111_000 + 10_000 * i)
