@@ -296,9 +296,12 @@ def moving_rms(x: np.ndarray, fs: float, *, window_s: float = 2.0, hop_s: float 
     """
     x = np.asarray(x, dtype=np.float64)
     n_win = _window_samples(window_s, fs)
-    hop = _window_samples(hop_s, fs, "hop_s") if hop_s is not None else max(1, n_win // 20)
-    if hop_s is not None and hop_s * fs < 1:
-        hop = 1
+    if hop_s is None:
+        hop = max(1, n_win // 20)
+    elif math.isfinite(hop_s) and hop_s > 0:
+        hop = max(1, round(hop_s * fs))
+    else:
+        raise InvalidParameter(f"must be a positive duration, got {hop_s!r}", field="hop_s")
     if x.size < n_win:
         return np.empty(0)
     d = x - x.mean()
@@ -834,6 +837,8 @@ def analyze_recording(
     out_unit = normalize_unit(unit or rec.unit)
     x = rec.in_unit(out_unit)
     nperseg = _window_samples(window_s, fs)
+    if hop_s is not None and not (math.isfinite(hop_s) and hop_s > 0):
+        raise InvalidParameter(f"must be a positive duration, got {hop_s!r}", field="hop_s")
     hop_n = max(1, nperseg // 20) if hop_s is None else max(1, round(hop_s * fs))
     warnings: list[str] = []
     all_segs = rec.segments()

@@ -391,3 +391,61 @@ def test_order_track_equals_welch_on_the_angle_resampled_signal_at_constant_spee
     order, p_ref = signal.welch(y, m, window="hann", nperseg=8 * m, noverlap=4 * m)
     np.testing.assert_allclose(os_.order, order)
     np.testing.assert_allclose(os_.psd, p_ref, rtol=1e-6, atol=1e-9 * p_ref.max())
+
+
+def test_ramp_read_from_csv_with_a_slow_speed_channel_tracks_the_order():
+    from wheelpoly_core.formats import read_axlebox
+
+    x, v, _ = ramp_signal(duration_s=12.0, order=18, amplitude=3.0)
+    t = np.arange(x.size) / FS
+    # the speed channel at 10 Hz (every 500th row), as a train's odometry would give it
+    lines = ["# sample_rate_hz: 5000", "time_s,accel_m_s2,speed_kmh"]
+    lines += [
+        f"{t[i]:.6f},{x[i]:.9g},{v[i]:.4f}" if i % 500 == 0 else f"{t[i]:.6f},{x[i]:.9g},"
+        for i in range(x.size)
+    ]
+    rec = read_axlebox(("\n".join(lines) + "\n").encode())
+    # the interpolated channel reproduces the linear ramp up to the last given value
+    last = (x.size - 1) // 500 * 500
+    np.testing.assert_allclose(rec.speed_kmh[: last + 1], v[: last + 1], atol=1e-4)
+    d = analyze_recording(rec, radius_m=R).to_dict()
+    assert d["order_peaks"][0]["order"] == pytest.approx(18.0, abs=0.1)
+    assert d["order_peaks"][0]["level"] == pytest.approx(3.0, rel=0.05)
+
+
+def test_order_tracking_skips_standstill():
+    # 3 s standing (speed 0, sensor noise only), then 10 s at 150 km/h with order 12
+    t = np.arange(int(13 * FS)) / FS
+    v = np.where(t < 3, 0.0, 150.0)
+    s = np.cumsum(v / 3.6) / FS
+    rng = np.random.default_rng(14)
+    x = np.where(t < 3, 0.0, 2.0 * np.sin(2 * np.pi * 12 * s / (2 * math.pi * R)))
+    x = x + rng.normal(0, 0.2, t.size)
+    res = analyze_recording(AxleboxRecording(x, FS, speed_kmh=v), radius_m=R)
+    assert res.order_spectrum is not None
+    assert res.order_peaks[0].order == pytest.approx(12.0, abs=0.02)
+    assert res.order_peaks[0].level == pytest.approx(2.0, rel=0.03)
+    # the steady stretch is the part at 150 km/h (standstill windows have no mean speed > 0)
+    assert res.spectrum_info["speed_kmh"] == pytest.approx(150.0, rel=1e-6)
+    assert res.peaks[0].order == pytest.approx(12.0, abs=0.02)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_moving_rms_random_shapes_against_naive(seed):
+    rng = np.random.default_rng(100 + seed)
+    n = int(rng.integers(50, 3000))
+    n_win = int(rng.integers(2, n + 1))
+    hop = int(rng.integers(1, n_win + 5))
+    x = rng.normal(rng.uniform(-100, 100), rng.uniform(0.01, 10), n)
+    got = moving_rms(x, 1000.0, window_s=n_win / 1000.0, hop_s=hop / 1000.0)
+    np.testing.assert_allclose(got, naive_moving_rms(x, n_win, hop), rtol=1e-9)
+    assert moving_rms(x[: n_win - 1], 1000.0, window_s=n_win / 1000.0).size == 0
+
+
+def test_moving_rms_hop_of_one_sample_and_bad_hop():
+    x = np.random.default_rng(15).standard_normal(500)
+    got = moving_rms(x, 1000.0, window_s=0.05, hop_s=0.001)
+    np.testing.assert_allclose(got, naive_moving_rms(x, 50, 1), rtol=1e-9)
+    with pytest.raises(InvalidParameter) as exc:
+        moving_rms(x, 1000.0, window_s=0.05, hop_s=0.0)
+    assert exc.value.field == "hop_s"
