@@ -132,7 +132,7 @@ def _resample(x, r, c_mm: float, m: int) -> np.ndarray:
 def _arc_fit(x_mm, r, c_mm: float, max_order: int, dx: float):
     """Order estimate from a partial arc: linear detrend, Hann window, zero-padded DFT over C.
 
-    The arc (length L < C) is detrended (least-squares line), multiplied by a periodic Hann
+    The arc (length L < C) is detrended (line through its end means), multiplied by a periodic Hann
     window w, padded with zeros to m = round(C/Δx) samples and transformed; a_n = 2|X_n|/Σw.
     A pure tone of integer order n is recovered exactly; neighbouring orders leak into each
     other over about ±2·C/L orders (the window's main lobe), so orders are approximate.
@@ -140,7 +140,12 @@ def _arc_fit(x_mm, r, c_mm: float, max_order: int, dx: float):
     from scipy.signal import get_window
 
     t = x_mm - x_mm[0]
-    slope, icpt = np.polyfit(t, r, 1)
+    # the line through the means of the first and last 5 samples: the detrended arc's ends
+    # meet, so the circular flat detection sees no step at the join
+    k = min(5, max(1, r.shape[0] // 10))
+    t0, t1 = t[:k].mean(), t[-k:].mean()
+    slope = (r[-k:].mean() - r[:k].mean()) / (t1 - t0)
+    icpt = r[:k].mean() - slope * t0
     det = r - (icpt + slope * t)
     w = get_window("hann", r.shape[0])
     m = round(c_mm / dx)

@@ -114,3 +114,25 @@ def test_curvature_processing_option_is_recorded():
     a, b = res.third_octave.level_db, plain.third_octave.level_db
     fin = np.isfinite(b) & (b > -20)
     assert np.allclose(a[fin], b[fin], atol=0.01)
+
+
+def test_flats_per_track_carry_their_track():
+    from wheelpoly_core.defects import haversine_depth_mm, haversine_flat
+
+    x = np.arange(2880.0)
+    base = 20 * np.cos(2 * np.pi * 3 * x / C)
+    flat = haversine_flat(x, 60.0, haversine_depth_mm(60.0, 458.4), 700.0)
+    res = analyze_profile(make_profile(x, np.vstack([base, base + flat]), track_mm=[-20, 20]))
+    assert [f.track_mm for f in res.flats] == [20.0]
+    assert res.flats[0].length_mm == pytest.approx(60.0, abs=1.0)
+    d = res.to_dict()
+    assert d["flats"][0]["track_mm"] == 20.0 and d["tracks"][0]["flats"] == []
+
+
+def test_partial_arc_with_a_step_at_the_join_gives_no_false_flat():
+    x = np.arange(2304.0)
+    # 100 µm of order 2 on an 80 % arc: the ends are 180 µm apart, which a least-squares
+    # detrend leaves as a step at the join (and a false flat); the end-line detrend does not
+    r = 100 * np.cos(2 * np.pi * 2 * x / C) + 60 * x / 2304
+    res = analyze_profile(make_profile(x, r), radius_m=R_M, allow_partial=True)
+    assert res.flats == []
