@@ -39,6 +39,10 @@ OOR_DEFINITION = (
 )
 
 
+#: On a partial arc, flats closer than this to either end are not reported [mm].
+JOIN_EXCLUSION_MM = 100.0
+
+
 @dataclass(frozen=True)
 class TrackAnalysis:
     """Analysis of one lateral track (arrays kept for plots; see :class:`ProfileAnalysis`)."""
@@ -270,7 +274,8 @@ def analyze_profile(
         warnings.append(
             f"partial revolution ({100 * check.coverage:.1f} % of 2πR = {c:.1f} mm): orders "
             "estimated from the Hann-windowed arc zero-padded to 2πR (approximate, ±2 orders "
-            "of leakage); peak-to-peak and flats cover the arc only"
+            "of leakage); peak-to-peak and flats cover the arc only (no flats reported within "
+            f"{JOIN_EXCLUSION_MM:g} mm of its ends)"
         )
     else:
         c = profile.circumference_mm
@@ -327,6 +332,11 @@ def analyze_profile(
             start_mm=float(x[0]),
             **fopts,
         )
+        if partial:
+            # the arc is searched as if closed: its join is not a measured surface, so dips
+            # within JOIN_EXCLUSION_MM of either end are not reported
+            lo, hi = x[0] + JOIN_EXCLUSION_MM, x[-1] - JOIN_EXCLUSION_MM
+            flats = [f for f in flats if lo <= f.position_mm <= hi]
         if tid is not None:
             flats = [defects.Flat(**{**f.to_dict(), "track_mm": tid}) for f in flats]
         to = None
