@@ -1,0 +1,270 @@
+"""Load benchmark of the HTTP service on loopback (bounded in requests and in time).
+
+Starts uvicorn on 127.0.0.1 (a free port, one worker, a temporary SQLite database), seeds the
+demo fleet (64 wheels, 320 profiles, 96 axle-box recordings) through the ingestion service,
+then drives it with concurrent asyncio httpx clients and prints, per scenario, requests/s and
+the p50/p99 latency:
+
+- ``GET /api/v1/fleet/health`` full body (200) and as dashboards poll it (If-None-Match → 304);
+- ``GET /api/v1/wheels/{key}/health`` over the 64 wheels;
+- ``POST /api/v1/profiles`` (multipart device ``.dat``, new samples each time, analysed and
+  stored on upload).
+
+Targets on a 2-core machine: ≥ 500 health reads/s with p99 ≤ 50 ms (64 clients), ≥ 50 profile
+uploads/s. The load generator shares the machine with the server, so the figures are a lower
+bound of what the server alone sustains; the baseline line (``GET /healthz``, no database)
+measures the same path without the application's work, for a ratio in the same run.
+
+Usage::
+
+    python benchmarks/service_load.py [--clients 64] [--requests 3000] [--seconds 20]
+                                      [--uploads 300] [--upload-clients 8]
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import dataclasses
+import os
+import random
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def seed(data_dir: Path, url: str) -> tuple[dict[str, str], list[str], float]:
+    """Migrate, load the demo fleet, create keys; return (keys, wheel url keys, seconds)."""
+    from app import demo
+    from app.core.config import Settings
+    from app.db.migrate import upgrade
+    from app.db.session import make_engine, make_sessionmaker
+    from app.services.keys import create_key
+
+    settings = Settings(data_dir=data_dir, database_url=url)
+    upgrade(url)
+    engine = make_engine(url)
+    factory = make_sessionmaker(engine)
+    t0 = time.perf_counter()
+    demo.load_demo(factory, settings)
+    dt = time.perf_counter() - t0
+    with factory() as session:
+        keys = {r: create_key(session, r, name=f"bench {r}") for r in ("reader", "uploader")}
+    engine.dispose()
+    model = demo.fleet_model()
+    wheels = [f"{w.trainset}.{w.car}.{w.axle}.{w.side}" for w in model.wheels]
+    return keys, wheels, dt
+
+
+def upload_bodies(n: int) -> list[tuple[dict, bytes]]:
+    """``n`` new profiles (demo wheels at new mileages): form fields and device bytes."""
+    from app import demo
+
+    model = demo.fleet_model()
+    out = []
+    base = model.mileages_km[-1]
+    extra = tuple(base + 500.0 * (k + 1) for k in range(-(-n // len(model.wheels))))
+    model2 = dataclasses.replace(model, mileages_km=extra)
+    for j in range(len(extra)):
+        for spec in model2.wheels:
+            if len(out) == n:
+                return out
+            x, r = demo.profile_samples(model2, spec, j)
+            data = demo.profile_bytes(x, r, "dat", demo.profile_metadata(model2, spec, j))
+            fields = {
+                "trainset": spec.trainset,
+                "car": str(spec.car),
+                "axle": str(spec.axle),
+                "side": spec.side,
+                "measured_at": model2.measured_at(spec, extra[j]).isoformat(),
+                "mileage_km": f"{model2.odometer_km(extra[j]):.0f}",
+                "radius_m": f"{spec.radius_m}",
+            }
+            out.append((fields, data))
+    return out
+
+
+@dataclasses.dataclass
+class Result:
+    name: str
+    n: int
+    seconds: float
+    latencies_ms: list[float]
+    statuses: dict[int | str, int]
+
+    def line(self) -> str:
+        lat = sorted(self.latencies_ms)
+        p50 = float(np.percentile(lat, 50))
+        p99 = float(np.percentile(lat, 99))
+        rate = self.n / self.seconds
+        st = ", ".join(f"{k}×{v}" for k, v in sorted(self.statuses.items(), key=str))
+        return (
+            f"{self.name:<44} {rate:8.1f} req/s   p50 {p50:6.1f} ms   p99 {p99:6.1f} ms"
+            f"   ({self.n} requests in {self.seconds:.1f} s; {st})"
+        )
+
+
+async def run_load(name, base, make_request, *, clients, total, max_seconds) -> Result:
+    """``clients`` workers share ``total`` requests; stop early after ``max_seconds``."""
+    import httpx
+
+    latencies: list[float] = []
+    statuses: dict[int | str, int] = {}
+    counter = iter(range(total))
+    deadline = time.perf_counter() + max_seconds
+    limits = httpx.Limits(max_connections=clients, max_keepalive_connections=clients)
+    async with httpx.AsyncClient(base_url=base, limits=limits, timeout=10.0) as http:
+
+        async def worker(w: int):
+            rng = random.Random(w)
+            for i in counter:
+                if time.perf_counter() > deadline:
+                    return
+                t0 = time.perf_counter()
+                try:
+                    code = (await make_request(http, i, rng)).status_code
+                except httpx.HTTPError as exc:  # timeouts count, as errors, with their latency
+                    code = type(exc).__name__
+                latencies.append((time.perf_counter() - t0) * 1e3)
+                statuses[code] = statuses.get(code, 0) + 1
+
+        t_start = time.perf_counter()
+        await asyncio.gather(*(worker(w) for w in range(clients)))
+        elapsed = time.perf_counter() - t_start
+    return Result(name, len(latencies), elapsed, latencies, statuses)
+
+
+async def scenarios(base: str, keys: dict, wheels: list[str], args) -> list[Result]:
+    import httpx
+
+    reader = {"X-API-Key": keys["reader"]}
+    uploader = {"X-API-Key": keys["uploader"]}
+    async with httpx.AsyncClient(base_url=base) as http:
+        r = await http.get("/api/v1/fleet/health", headers=reader)
+        r.raise_for_status()
+        etag = r.headers.get("etag")
+        n_wheels = len(r.json().get("wheels", []))
+    print(f"fleet health: {n_wheels} wheels, {len(r.content)} bytes, ETag {etag}")
+
+    async def healthz(http, i, rng):
+        return await http.get("/healthz")
+
+    async def fleet(http, i, rng):
+        return await http.get("/api/v1/fleet/health", headers=reader)
+
+    async def fleet_304(http, i, rng):
+        return await http.get("/api/v1/fleet/health", headers={**reader, "If-None-Match": etag})
+
+    async def wheel(http, i, rng):
+        return await http.get(f"/api/v1/wheels/{rng.choice(wheels)}/health", headers=reader)
+
+    common = {"clients": args.clients, "total": args.requests, "max_seconds": args.seconds}
+    results = []
+    # warm-up (connections, caches, imports), not reported
+    await run_load("warm-up", base, wheel, clients=args.clients, total=300, max_seconds=10)
+    results.append(await run_load("baseline GET /healthz (no database)", base, healthz, **common))
+    results.append(
+        await run_load("GET /api/v1/fleet/health (200, full body)", base, fleet, **common)
+    )
+    results.append(
+        await run_load("GET /api/v1/fleet/health (If-None-Match, 304)", base, fleet_304, **common)
+    )
+    results.append(await run_load("GET /api/v1/wheels/{key}/health", base, wheel, **common))
+
+    bodies = upload_bodies(args.uploads)
+
+    async def upload(http, i, rng):
+        fields, data = bodies[i]
+        files = {"file": (f"bench-{i}.dat", data, "application/octet-stream")}
+        return await http.post("/api/v1/profiles", data=fields, files=files, headers=uploader)
+
+    results.append(
+        await run_load(
+            f"POST /api/v1/profiles ({args.upload_clients} clients, .dat)",
+            base,
+            upload,
+            clients=args.upload_clients,
+            total=len(bodies),
+            max_seconds=args.seconds,
+        )
+    )
+    return results
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--clients", type=int, default=64)
+    parser.add_argument("--requests", type=int, default=3000, help="per read scenario")
+    parser.add_argument("--seconds", type=float, default=20.0, help="cap per scenario")
+    parser.add_argument("--uploads", type=int, default=300)
+    parser.add_argument("--upload-clients", type=int, default=8)
+    args = parser.parse_args(argv)
+
+    with tempfile.TemporaryDirectory(prefix="wheelpoly-bench-") as tmp:
+        data_dir = Path(tmp)
+        url = f"sqlite:///{data_dir / 'bench.db'}"
+        keys, wheels, t_seed = seed(data_dir, url)
+        print(f"demo fleet seeded through the ingest service in {t_seed:.1f} s")
+        port = free_port()
+        env = dict(os.environ, WHEELPOLY_DATABASE_URL=url, WHEELPOLY_DATA_DIR=str(data_dir))
+        # the server's own log (tracebacks under overload) goes to a file, not the report
+        log = open(data_dir / "uvicorn.log", "w")
+        cmd = [
+            sys.executable, "-m", "uvicorn", "app.main:create_app", "--factory",
+            "--host", "127.0.0.1", "--port", str(port), "--log-level", "warning",
+            "--no-access-log",
+        ]  # fmt: skip
+        server = subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT)
+        try:
+            import httpx
+
+            base = f"http://127.0.0.1:{port}"
+            deadline = time.monotonic() + 60
+            while True:
+                try:
+                    if httpx.get(base + "/healthz", timeout=1.0).status_code == 200:
+                        break
+                except httpx.HTTPError:
+                    pass
+                if time.monotonic() > deadline or server.poll() is not None:
+                    print("uvicorn did not start", file=sys.stderr)
+                    return 1
+                time.sleep(0.2)
+            print(
+                f"uvicorn on 127.0.0.1:{port}, 1 worker, SQLite; {args.clients} concurrent "
+                f"clients, ≤ {args.requests} requests or {args.seconds:g} s per scenario"
+            )
+            results = asyncio.run(scenarios(base, keys, wheels, args))
+        finally:
+            server.terminate()
+            try:
+                server.wait(10)
+            except subprocess.TimeoutExpired:
+                server.kill()
+            log.close()
+            errors = (data_dir / "uvicorn.log").read_text(errors="replace").count("Traceback")
+            print(f"server log: {errors} traceback(s)")
+    print()
+    for r in results:
+        print(r.line())
+    base_rate = results[0].n / results[0].seconds
+    print()
+    for r in results[1:]:
+        print(f"{r.name:<44} {r.n / r.seconds / base_rate:6.2f} × baseline throughput")
+    print("targets: health reads ≥ 500 req/s with p99 ≤ 50 ms; profile uploads ≥ 50/s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
