@@ -13,6 +13,7 @@ Target: ≤ 2 ms per profile for the full analysis.
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import time
 
@@ -59,9 +60,12 @@ def main() -> None:
     t_ana = timeit(lambda: analyze_profile(prof, radius_m=R_M), args.repeat)
     t_e2e = timeit(lambda: analyze_profile(read_profile(raw), radius_m=R_M), args.repeat)
     batch = [synthetic(s) for s in range(args.batch)]
+    each = []
     t0 = time.perf_counter()
     for p in batch:
+        t1 = time.perf_counter()
         analyze_profile(p, radius_m=R_M)
+        each.append(time.perf_counter() - t1)
     t_batch = time.perf_counter() - t0
     print(f"profile: {N} points at 1 mm, one 50 mm flat, order-20 polygon, closure drift")
     print(f"numpy.fft.rfft (floor)        {t_fft * 1e6:9.1f} µs")
@@ -69,8 +73,10 @@ def main() -> None:
     print(f"read_profile + analyze (.dat) {t_e2e * 1e3:9.3f} ms  ({t_e2e / t_fft:6.0f} x rfft)")
     print(
         f"batch of {args.batch} distinct profiles: {args.batch / t_batch:8.0f} profiles/s "
-        f"({t_batch / args.batch * 1e3:.3f} ms each)"
+        f"(mean {t_batch / args.batch * 1e3:.3f} ms, median {statistics.median(each) * 1e3:.3f} ms,"
+        f" 90th percentile {np.percentile(each, 90) * 1e3:.3f} ms)"
     )
+    print(f"load average while measuring: {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
     print(f"target ≤ 2 ms per profile (analysis): {'met' if t_ana <= 2e-3 else 'NOT met'}")
 
 

@@ -111,7 +111,9 @@ def _gram(n: int, order: int) -> np.ndarray:
     return g
 
 
-def _masked_fit(r: np.ndarray, mask: np.ndarray, order: int) -> np.ndarray:
+def _masked_fit(
+    r: np.ndarray, mask: np.ndarray, order: int, spec: np.ndarray | None = None
+) -> np.ndarray:
     """Least-squares Fourier series (orders 0..order) fitted to the samples outside *mask*.
 
     Normal equations G c = b with G = AᵀA − A_mᵀA_m (AᵀA is diagonal for the full circle)
@@ -120,17 +122,17 @@ def _masked_fit(r: np.ndarray, mask: np.ndarray, order: int) -> np.ndarray:
     n = r.shape[0]
     a = _design(n, order)
     gram = _gram(n, order)
-    spec = np.fft.rfft(r)[: order + 1]
+    spec = (np.fft.rfft(r) if spec is None else spec)[: order + 1]
     atr = np.concatenate((spec.real, -spec.imag[1:]))
     am = a[mask]
     coef = np.linalg.solve(gram - am.T @ am, atr - am.T @ r[mask])
     return a @ coef
 
 
-def _lowpass(r: np.ndarray, order: int) -> np.ndarray:
-    spec = np.fft.rfft(r)
-    spec[order + 1 :] = 0.0
-    return np.fft.irfft(spec, r.shape[0])
+def _lowpass(spec: np.ndarray, n: int, order: int) -> np.ndarray:
+    low = np.zeros_like(spec)
+    low[: order + 1] = spec[: order + 1]
+    return np.fft.irfft(low, n)
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
@@ -183,7 +185,8 @@ def detect_flats(
     r = np.asarray(r_um, dtype=float)
     n = r.shape[0]
     order = int(min(baseline_order, n // 4))
-    base = _lowpass(r, order)
+    spec = np.fft.rfft(r)
+    base = _lowpass(spec, n, order)
     resid = r - base
     # robust noise scale of the first residual (MAD; the dips are too short to move it)
     med = np.median(resid)
@@ -203,7 +206,7 @@ def detect_flats(
         if previous is not None and np.array_equal(mask, previous):
             break  # converged
         previous = mask
-        base = _masked_fit(r, mask, order)
+        base = _masked_fit(r, mask, order, spec)
         resid = r - base
     flats = []
     f = float(depth_fraction)

@@ -23,6 +23,7 @@ References
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -174,6 +175,12 @@ def band_centres_mm(longest_mm: float, shortest_mm: float) -> tuple[np.ndarray, 
     """
     m_hi = int(np.floor(10 * np.log10(longest_mm) + 1e-9))
     m_lo = int(np.ceil(10 * np.log10(shortest_mm) - 1e-9))
+    exact, nominal = _bands(m_hi, m_lo)
+    return exact.copy(), nominal.copy()
+
+
+@lru_cache(maxsize=64)
+def _bands(m_hi: int, m_lo: int) -> tuple[np.ndarray, np.ndarray]:
     m = np.arange(m_hi, m_lo - 1, -1)
     exact = 10.0 ** (m / 10.0)
     nominal = np.array([float(f"{_NOMINAL[k % 10] * 10.0 ** (k // 10 - 1):.4g}") for k in m])
