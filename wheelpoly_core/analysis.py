@@ -228,6 +228,16 @@ def analyze_profile(
             f"{max_order} exceeds N/4 = {profile.n_samples // 4} for {profile.n_samples} samples",
             field="max_order",
         )
+    if curvature_radius_mm is not None and not (
+        np.isfinite(curvature_radius_mm) and 10.0 <= curvature_radius_mm <= 10_000.0
+    ):
+        raise InvalidParameter(
+            f"{curvature_radius_mm:g} mm outside 10–10 000 mm", field="curvature_radius_mm"
+        )
+    if spikes and not (spike_threshold_um > 0 and spike_window >= 3):
+        raise InvalidParameter(
+            "spike threshold must be > 0 µm and the window ≥ 3 samples", field="spike_threshold_um"
+        )
     band = tuple(band) if band is not None else (min(2, max_order), max_order)
     if len(band) != 2 or not 1 <= band[0] <= band[1] <= max_order:
         raise InvalidParameter(f"band {band} must satisfy 1 ≤ low ≤ high ≤ max_order", field="band")

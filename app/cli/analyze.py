@@ -29,6 +29,19 @@ def analyze_profile_cmd(
     allow_partial: Annotated[
         bool, typer.Option("--allow-partial", help="Analyse a partial revolution anyway.")
     ] = False,
+    circumference_mm: Annotated[
+        float | None,
+        typer.Option("--circumference-mm", help="Exact circumference [mm] (default N·Δx)."),
+    ] = None,
+    spikes: Annotated[
+        bool, typer.Option("--spikes", help="Remove spikes (>20 µm from the 5-sample median).")
+    ] = False,
+    curvature_radius_mm: Annotated[
+        float | None,
+        typer.Option(
+            "--curvature-radius-mm", help="Curvature processing radius [mm] for the bands."
+        ),
+    ] = None,
     fmt: Annotated[
         str | None, typer.Option("--format", help="Force the format: dat, csv or json.")
     ] = None,
@@ -58,6 +71,9 @@ def analyze_profile_cmd(
             max_order=max_order,
             band=band_t,
             allow_partial=allow_partial,
+            circumference_mm=circumference_mm,
+            spikes=spikes,
+            curvature_radius_mm=curvature_radius_mm,
         )
     except InvalidInput as exc:
         fail(f"{path.name}: {exc.message}")

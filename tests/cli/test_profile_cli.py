@@ -69,6 +69,17 @@ def test_analyze_profile_table_and_max_order():
     assert len([ln for ln in lines if ln.split()[0].isdigit() and len(ln.split()) == 5]) == 12
 
 
+def test_analyze_profile_processing_options():
+    res = run("analyze", "profile", FIXTURES / "polygon_o20_flat.dat", "--json", "--spikes",
+              "--curvature-radius-mm", 458.4, "--circumference-mm", 2880)  # fmt: skip
+    assert res.exit_code == 0, res.output
+    proc = json.loads(res.stdout)["processing"]
+    assert proc["curvature_processing"] == {"radius_mm": 458.4}
+    assert proc["spike_removal"] == {"threshold_um": 20.0, "window_samples": 5}
+    res = run("analyze", "profile", FIXTURES / "polygon_o20_flat.dat", "--curvature-radius-mm", -1)
+    assert res.exit_code == 2 and "curvature_radius_mm" in res.stderr
+
+
 def test_analyze_profile_other_formats():
     res = run("analyze", "profile", FIXTURES / "two_tracks.csv", "--json", "--max-order", "20")
     assert res.exit_code == 0, res.output
