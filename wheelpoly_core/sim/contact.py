@@ -68,14 +68,16 @@ def _ellipse(a_curv: float, b_curv: float) -> tuple[float, float, float, bool]:
     along_x = a_curv <= b_curv
     small, large = (a_curv, b_curv) if along_x else (b_curv, a_curv)
     ratio = large / small
-    if abs(ratio - 1) < 1e-12:
+    if ratio - 1 < 1e-9:
         return 0.0, math.pi / 2, math.pi / 2, along_x
 
     def f(m: float) -> float:
         k, e = scipy.special.ellipk(m), scipy.special.ellipe(m)
         return (e / (1 - m) - k) / (k - e) - ratio
 
-    m = scipy.optimize.brentq(f, 1e-14, 1 - 1e-14, xtol=1e-15, rtol=1e-14)
+    # near the circle B/A ≈ 1 + 3m/4: bracket from half that estimate
+    lo = min(0.5 * (ratio - 1) / 0.75, 0.5)
+    m = scipy.optimize.brentq(f, lo, 1 - 1e-14, xtol=1e-16, rtol=1e-14)
     return m, float(scipy.special.ellipk(m)), float(scipy.special.ellipe(m)), along_x
 
 

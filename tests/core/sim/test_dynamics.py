@@ -1,0 +1,127 @@
+"""Dynamics of the coupled model (issue 5 test list)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tests.core.sim import naive
+from wheelpoly_core.sim import harmonic, haversine_flat, simulate, wheel_roughness
+from wheelpoly_core.sim.contact import hertz_stiffness
+from wheelpoly_core.sim.integrate import build_system, initial_state, run_compiled, run_numpy
+
+V_KMH = 300.0
+
+
+def _order20(amplitude):
+    r = harmonic(20, amplitude)
+    return wheel_roughness({"1L": r, "1R": r})
+
+
+def test_numba_and_numpy_kernels_agree(short_scenario):
+    # Same step, two implementations: agreement to round-off (rel 1e-9 of the signal scale)
+    # over 400 steps with roughness, a flat, flexible wheelsets and slab.
+    flat = haversine_flat(0.03, 0.43)
+    rough = wheel_roughness({"1L": harmonic(20, 5e-5), "1R": harmonic(20, 5e-5), "2L": flat})
+    sc = short_scenario.with_overrides({"track.rail_max_mode_frequency": 1500.0})
+    system = build_system(sc, speed_kmh=V_KMH, revolutions=2.0, roughness=rough)
+    x0, v0, _ = initial_state(system)
+    a, _ = run_compiled(system, x0.copy(), v0.copy(), n_steps=400)
+    b, _, _ = run_numpy(system, x0.copy(), v0.copy(), 400)
+    for key, scale in (("out_force", 6e4), ("out_box", 10.0), ("out_rail", 1e-3), ("p_max", 6e4)):
+        np.testing.assert_allclose(a[key], b[key], rtol=0, atol=1e-9 * scale, err_msg=key)
+    np.testing.assert_array_equal(a["loss_steps"], b["loss_steps"])
+
+
+def test_smooth_wheel_shows_sleeper_passing_frequency():
+    # Smooth wheels: the only excitation is the varying support stiffness, so the dominant
+    # frequency of the contact force is v/d = 83.33/0.63 = 132.3 Hz (tolerance 2 %).
+    from wheelpoly_core.sim import Scenario
+
+    sc = Scenario().with_overrides({"track.rail_length": 50.0})
+    res = simulate(sc, None, speed_kmh=V_KMH, revolutions=8)
+    f = res.wheel_summary()[0]["dominant_frequencies_hz"][0]
+    assert f == pytest.approx(V_KMH / 3.6 / 0.63, rel=0.02)
+    assert res.metadata["contact_losses"] == 0
+    # the solved static start: the run begins at the static load and the force never leaves
+    # the ±5 % band of the sleeper-passing modulation (no start-up jolt)
+    np.testing.assert_allclose(res.contact_force[0], 6e4, rtol=1e-4)
+    assert np.all(np.abs(res.contact_force / 6e4 - 1) < 0.05)
+
+
+def test_p2_resonance_vs_two_mass_estimate(short_scenario):
+    # Linearised system (track + vehicle + contact springs at the static load), rigid slab and
+    # wheelset: the mode with the largest leading-wheelset bounce between 20 and 200 Hz vs the
+    # two-mass estimate (half wheelset + Rayleigh rail mass 3m/(2β) on 2k/β in series with
+    # the contact spring); tolerance 10 %.
+    sc = short_scenario.with_overrides({"track.rigid_slab": True, "wheelset.flexible": False})
+    system = build_system(sc, speed_kmh=100.0, revolutions=1.0)
+    from wheelpoly_core.sim.integrate import static_equilibrium
+
+    _, p = static_equilibrium(system)
+    kh = np.array([hertz_stiffness(pj, system.c_h) for pj in p])
+    g = system.contact_matrix(0.0)
+    k = system.stiffness() + g.T @ (kh[:, None] * g)
+    ms = 1 / np.sqrt(system.mass())
+    lam, vec = np.linalg.eigh(ms[:, None] * k * ms[None, :])
+    f = np.sqrt(np.maximum(lam, 0)) / (2 * np.pi)
+    i_ws = system.n_track + system.vehicle.dof_names.index("wheelset1.z")
+    sel = np.where((f > 20) & (f < 200))[0]
+    best = sel[np.argmax(vec[i_ws, sel] ** 2)]
+    m_w = system.vehicle.mass[i_ws - system.n_track]
+    ref = naive.two_mass_p2_hz(m_w / 2, sc.track, float(kh[0]))
+    assert f[best] == pytest.approx(ref, rel=0.10)
+    assert 30 < ref < 80
+
+
+def test_large_roughness_loses_contact_with_exact_zero(short_scenario):
+    # 0.3 mm order-20 polygon at 300 km/h (617 Hz): the wheel leaves the rail; the minimum
+    # force is exactly 0, losses are counted; the smooth trailing wheelsets keep contact.
+    res = simulate(short_scenario, _order20(3e-4), speed_kmh=V_KMH, revolutions=2)
+    assert res.min_contact_force[0] == 0.0 and res.min_contact_force[1] == 0.0
+    assert res.contact_loss_events[0] >= 10 and res.contact_loss_fraction()[0] > 0.05
+    assert np.all(res.contact_loss_steps[4:] == 0)
+    assert res.metadata["contact_losses"] == int(res.contact_loss_events.sum())
+
+
+def test_dt_halving_and_mode_count_change_peak_force_below_1_percent(short_scenario):
+    # 20 µm order-20 roughness (no loss of contact), 2 revolutions.
+    rough = _order20(2e-5)
+    base = simulate(short_scenario, rough, speed_kmh=V_KMH, revolutions=2)
+    half = simulate(
+        short_scenario.with_overrides({"numerics.dt": 1e-5}), rough, speed_kmh=V_KMH, revolutions=2
+    )
+    more = simulate(
+        short_scenario.with_overrides({"track.rail_max_mode_frequency": 4500.0}),
+        rough,
+        speed_kmh=V_KMH,
+        revolutions=2,
+    )
+    p0 = base.max_contact_force[0]
+    assert more.metadata["n_rail_modes"] > base.metadata["n_rail_modes"]
+    assert p0 > 1.1 * 6e4 and base.metadata["contact_losses"] == 0
+    assert abs(half.max_contact_force[0] / p0 - 1) < 0.01
+    assert abs(more.max_contact_force[0] / p0 - 1) < 0.01
+
+
+def test_haversine_flat_loss_and_impact_sequence(short_scenario):
+    # 40 mm flat (D = L²/16R = 0.23 mm) at 100 km/h, centred half a revolution after the
+    # start: each passage (t = (n + 1/2)·2πR/v) shows first unloading to exactly 0 N
+    # (loss of contact) and then the impact, a peak above twice the static load, within
+    # the flat's passage time (+5 ms); one loss per passage, and no loss elsewhere.
+    flat = haversine_flat(0.04, 0.43)
+    rough = wheel_roughness({"1L": flat, "1R": flat})
+    v = 100 / 3.6
+    res = simulate(short_scenario, rough, speed_kmh=100.0, revolutions=2)
+    t_rev = 2 * np.pi * 0.43 / v
+    force = res.contact_force[:, 0]
+    for n in range(2):
+        tc = (n + 0.5) * t_rev
+        win = (res.time > tc - 0.02 / v - 1e-3) & (res.time < tc + 0.02 / v + 5e-3)
+        fw, tw = force[win], res.time[win]
+        i_zero = np.where(fw == 0.0)[0]
+        assert i_zero.size > 0
+        i_peak = int(np.argmax(fw))
+        assert fw[i_peak] > 2 * 6e4
+        assert tw[i_zero[0]] < tw[i_peak]
+    assert res.contact_loss_events[0] == 2 and np.all(res.contact_loss_events[2:] == 0)

@@ -1,0 +1,67 @@
+"""Static equilibrium of the coupled system (physics.md §4 statics checks)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tests.core.sim import naive
+from wheelpoly_core.sim import Scenario
+from wheelpoly_core.sim.integrate import build_system, static_equilibrium
+from wheelpoly_core.sim.track import winkler_deflection
+
+
+def _static(scenario):
+    system = build_system(scenario, speed_kmh=100.0, revolutions=1.0)
+    u, p = static_equilibrium(system, 0.0)
+    return system, u, p
+
+
+def _weight(system):
+    v = system.scenario.vehicle
+    m = system.vehicle.mass
+    wheelset = m[system.vehicle.dof_names.index("wheelset1.z")]
+    return (v.car_body_mass + 2 * v.bogie_mass + 4 * wheelset) * v.gravity
+
+
+@pytest.mark.parametrize("rigid_slab", [True, False])
+def test_wheel_loads_match_weight_distribution(rigid_slab):
+    # Symmetric car: every wheel carries W/8 (rel 5e-3: pad positions under the wheels differ,
+    # the primary springs redistribute a few N); the loads sum to W (rel 1e-9).
+    scenario = Scenario().with_overrides(
+        {"track.rail_length": 36.0, "track.rigid_slab": rigid_slab}
+    )
+    system, u, p = _static(scenario)
+    w = _weight(system)
+    assert p.sum() == pytest.approx(w, rel=1e-9)
+    np.testing.assert_allclose(p, w / 8, rtol=5e-3)
+    assert w / 8 == pytest.approx(60e3, rel=1e-3)  # physics.md default static wheel load
+
+
+def test_hertz_approach_in_static_state():
+    # wheel contact point minus rail = (P/C_H)^(2/3) with P = W/8 (rel 5e-3 · 2/3).
+    system, u, p = _static(Scenario().with_overrides({"track.rail_length": 36.0}))
+    nt = system.n_track
+    z_wheel = system.vehicle.B_contact @ u[nt:]
+    x = system.wheel_positions(0.0)
+    z_rail = np.array([system.track.contact_row(x[j], j % 2) @ u[:nt] for j in range(8)])
+    delta_ref = (_weight(system) / 8 / system.c_h) ** (2 / 3)
+    np.testing.assert_allclose(z_wheel - z_rail, delta_ref, rtol=4e-3)
+
+
+def test_rail_deflection_vs_discrete_support_fe_and_winkler():
+    # Rigid slab: modal rail deflection under each wheel vs (a) an exact-element Timoshenko FE
+    # of the same rail on the same discrete pads with the same four loads (rel 3 %: modal
+    # truncation at 3 kHz), (b) the Winkler estimate w0 = Pβ/(2k) (rel 10 %: discrete
+    # supports, shear, the neighbouring wheel 2.5 m away).
+    scenario = Scenario().with_overrides({"track.rail_length": 36.0, "track.rigid_slab": True})
+    system, u, p = _static(scenario)
+    nt = system.n_track
+    x = system.wheel_positions(0.0)
+    z_rail = np.array([system.track.contact_row(x[j], j % 2) @ u[:nt] for j in range(8)])
+    xn, w = naive.timoshenko_static_fe(scenario.track, {x[j]: p[j] for j in range(0, 8, 2)})
+    fe_under = np.array([w[np.argmin(np.abs(xn - x[j]))] for j in range(0, 8, 2)])
+    np.testing.assert_allclose(z_rail[0::2], fe_under, rtol=3e-2)
+    w0 = winkler_deflection(60e3, scenario.track)
+    np.testing.assert_allclose(z_rail, w0, rtol=0.10)
+    assert 0.5e-3 < w0 < 1.5e-3
