@@ -449,3 +449,20 @@ def test_moving_rms_hop_of_one_sample_and_bad_hop():
     with pytest.raises(InvalidParameter) as exc:
         moving_rms(x, 1000.0, window_s=0.05, hop_s=0.0)
     assert exc.value.field == "hop_s"
+
+
+def test_compiled_angle_resampling_equals_the_numpy_formulation():
+    x, v, _ = ramp_signal(duration_s=3.0)
+    theta = axlebox.wheel_angle_revs(v, FS, 2 * math.pi * R)
+    m = 200
+    n_out = int(theta[-1] * m) + 1
+    got = axlebox.angle_resample(x, theta, m, n_out)
+    u = np.interp(np.arange(n_out) / m, theta, np.arange(x.size, dtype=float))
+    ref = axlebox.resample_at(x, u)
+    # the sample index u ≈ 10⁴ is formed in a different order than numpy.interp's: ε·u ≈ 2e-12
+    # samples, times a slope of ≲ 5 per sample ⇒ ≲ 1e-11 absolute
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-10)
+    with pytest.raises(InvalidParameter):
+        axlebox.angle_resample(x, theta, m, n_out + 10)
+    with pytest.raises(InvalidParameter):
+        axlebox.angle_resample(x, theta[::-1].copy(), m, 10)
