@@ -3,6 +3,7 @@ engine's modal formulation)."""
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -45,8 +46,8 @@ def timoshenko_static_fe(track, loads: dict[float, float], n_per_bay: int = 8):
     stations.update(loads)
     st = np.array(sorted(stations))
     nodes = [st[0]]
-    for a, b in zip(st[:-1], st[1:], strict=True):
-        n = max(1, int(math.ceil((b - a) / h_target - 1e-9)))
+    for a, b in itertools.pairwise(st):
+        n = max(1, math.ceil((b - a) / h_target - 1e-9))
         nodes.extend(a + (b - a) * np.arange(1, n + 1) / n)
     xn = np.array(nodes)
     nn = xn.size

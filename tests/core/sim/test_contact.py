@@ -79,5 +79,5 @@ def test_override_and_errors():
     assert hertz_constant(0.43, Contact(hertz_constant=1e11)) == 1e11
     with pytest.raises(InvalidParameter, match="load"):
         hertz_contact(0.0, 0.43, Contact())
-    with pytest.raises(InvalidParameter, match="contact.poisson_ratio"):
+    with pytest.raises(InvalidParameter, match=r"contact\.poisson_ratio"):
         Contact(poisson_ratio=0.6)

@@ -31,7 +31,7 @@ def test_wheel_loads_match_weight_distribution(rigid_slab):
     scenario = Scenario().with_overrides(
         {"track.rail_length": 36.0, "track.rigid_slab": rigid_slab}
     )
-    system, u, p = _static(scenario)
+    system, _u, p = _static(scenario)
     w = _weight(system)
     assert p.sum() == pytest.approx(w, rel=1e-9)
     np.testing.assert_allclose(p, w / 8, rtol=5e-3)
@@ -40,7 +40,7 @@ def test_wheel_loads_match_weight_distribution(rigid_slab):
 
 def test_hertz_approach_in_static_state():
     # wheel contact point minus rail = (P/C_H)^(2/3) with P = W/8 (rel 5e-3 · 2/3).
-    system, u, p = _static(Scenario().with_overrides({"track.rail_length": 36.0}))
+    system, u, _p = _static(Scenario().with_overrides({"track.rail_length": 36.0}))
     nt = system.n_track
     z_wheel = system.vehicle.B_contact @ u[nt:]
     x = system.wheel_positions(0.0)
