@@ -1,0 +1,73 @@
+"""Concurrent uploads against a real uvicorn server on loopback: none lost, identical
+uploads stored once (the unique hash constraint decides the race)."""
+
+from __future__ import annotations
+
+import socket
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+
+import httpx
+import pytest
+import uvicorn
+from sqlalchemy import func, select
+
+from app.db.models import Profile, Wheel, WheelHealth
+from tests.app.helpers import form, profile_csv
+
+
+@pytest.fixture
+def server(app, keys):
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    config = uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning")
+    srv = uvicorn.Server(config)
+    t = threading.Thread(target=srv.run, daemon=True)
+    t.start()
+    deadline = time.monotonic() + 20
+    while not srv.started:
+        assert time.monotonic() < deadline, "server did not start"
+        time.sleep(0.05)
+    yield f"http://127.0.0.1:{port}"
+    srv.should_exit = True
+    t.join(10)
+
+
+def _post(base, key, data, **fields):
+    with httpx.Client(base_url=base, timeout=60) as c:
+        return c.post("/api/v1/profiles", files={"file": ("p.csv", data)}, data=form(**fields),
+                      headers={"X-API-Key": key})  # fmt: skip
+
+
+def test_concurrent_different_profiles_none_lost(server, keys, app):
+    jobs = []
+    for car in (1, 2):
+        for axle in (1, 2):
+            for side in ("L", "R"):
+                for j in range(2):  # two measurements of the same wheel, racing each other
+                    jobs.append(({"car": car, "axle": axle, "side": side,
+                                  "mileage_km": 1000.0 * (j + 1)},
+                                 profile_csv(20, 10.0 + j, seed=len(jobs))))  # fmt: skip
+    with ThreadPoolExecutor(8) as pool:
+        futures = [pool.submit(_post, server, keys["uploader"], data, **f) for f, data in jobs]
+        results = [f.result() for f in futures]
+    assert [r.status_code for r in results] == [201] * len(jobs), [r.text for r in results]
+    ids = {r.json()["id"] for r in results}
+    assert len(ids) == len(jobs)
+    with app.state.sessionmaker() as s:
+        assert s.scalar(select(func.count()).select_from(Profile)) == len(jobs)
+        assert s.scalar(select(func.count()).select_from(Wheel)) == 8
+        assert s.scalar(select(func.count()).select_from(WheelHealth)) == 8
+
+
+def test_concurrent_identical_uploads_store_one(server, keys, app):
+    data = profile_csv(20, 30.0, seed=99)
+    with ThreadPoolExecutor(6) as pool:
+        results = list(pool.map(lambda _: _post(server, keys["uploader"], data), range(6)))
+    codes = sorted(r.status_code for r in results)
+    assert codes == [200] * 5 + [201], [r.text for r in results]
+    assert len({r.json()["id"] for r in results}) == 1
+    with app.state.sessionmaker() as s:
+        assert s.scalar(select(func.count()).select_from(Profile)) == 1
