@@ -1,0 +1,68 @@
+"""H(f) of the linearised model vs the nonlinear time-domain engine (`simulate`) for small
+harmonic roughness: the force amplitude at the excitation frequency equals |H(f)|·a.
+
+The sleeper-passing response of a smooth run is subtracted (same speed, same start), and the
+amplitude at f = N v / (2πR) is fitted by least squares over the last 70 % of the run (the
+start-up transient of the roughness has decayed by then).  Frequencies 216 Hz and 494 Hz lie
+away from the sharp resonances of H; amplitudes (20 µm, 5 µm) keep the force variation
+below 6 % of the static load, so the Hertz nonlinearity stays < 2 %.  Tolerance 5 % (the
+issue's): the residue comes from the time-varying support under the moving wheel that the
+bay-averaged receptance replaces by its mean, and from the Hertz nonlinearity.
+
+The frequency model treats the contact points as fixed (moving roughness, standing vehicle).
+At 40 km/h (v/c_bending < 1 %) this holds for the whole bogie; at 300 km/h the wave
+transit between the two wheelsets of a bogie shifts the phase of the rail transfer term
+(Doppler, ~ 10 % of the bending wave speed), so there the check is made for roughness on
+the leading wheelset only, whose own force is governed by its point receptance.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from wheelpoly_core.sim import Scenario, WheelRoughness, harmonic, simulate
+from wheelpoly_core.sim.frequency import contact_force_frf
+
+SC = Scenario()
+R = SC.wheelset.wheel_radius
+AMPS = (20e-6, 5e-6)
+TARGET_HZ = (216.0, 494.0)
+
+
+def fitted_amplitudes(speed_kmh: float, revolutions: float, wheels: list[int]):
+    v = speed_kmh / 3.6
+    orders = [round(f * 2 * np.pi * R / v) for f in TARGET_HZ]
+    f = np.array([n * v / (2 * np.pi * R) for n in orders])
+    r = sum(harmonic(n, a) for n, a in zip(orders, AMPS, strict=True))
+    rough = np.zeros((8, r.size))
+    rough[wheels] = r
+    smooth = simulate(SC, WheelRoughness(np.zeros_like(rough), np.zeros(8)),
+                      speed_kmh=speed_kmh, revolutions=revolutions)  # fmt: skip
+    rough_run = simulate(SC, WheelRoughness(rough, np.zeros(8)),
+                         speed_kmh=speed_kmh, revolutions=revolutions)  # fmt: skip
+    t = rough_run.time
+    dp = rough_run.contact_force - smooth.contact_force
+    sel = t > 0.3 * t[-1]
+    cols = [g(2 * np.pi * fi * t[sel]) for fi in f for g in (np.cos, np.sin)]
+    a = np.column_stack([*cols, np.ones(sel.sum())])
+    coef = np.linalg.lstsq(a, dp[sel], rcond=None)[0]  # (2·n_f + 1, 8)
+    amp = np.hypot(coef[0:-1:2], coef[1:-1:2])  # (n_f, 8)
+    pattern = np.zeros(8)
+    pattern[wheels] = 1.0
+    frf = contact_force_frf(SC, f, roughness=pattern)
+    pred = np.abs(frf.H) * np.array(AMPS)[:, None]
+    return amp, pred, rough_run
+
+
+def test_bogie_in_phase_roughness_at_low_speed():
+    amp, pred, run = fitted_amplitudes(40.0, 3.0, [0, 1, 2, 3])
+    assert run.contact_loss_events.sum() == 0
+    for j in (0, 2):  # leading and trailing wheelset, left wheel
+        np.testing.assert_allclose(amp[:, j], pred[:, j], rtol=0.05)
+
+
+def test_leading_wheelset_roughness_at_300_kmh():
+    amp, pred, _ = fitted_amplitudes(300.0, 10.0, [0, 1])
+    np.testing.assert_allclose(amp[:, 0], pred[:, 0], rtol=0.05)
+    assert amp[:, 0] == pytest.approx(amp[:, 1], rel=1e-6)  # left/right symmetry
