@@ -133,3 +133,118 @@ def simulate_cmd(
 # Add them below this line; `load_scenario(path, sets)` above gives the scenario with
 # the --scenario/--set options applied.
 # =========================================================================================
+
+
+def _grid_or_fail(f_min_hz: float, f_max_hz: float, step_hz: float):
+    from wheelpoly_core.errors import InvalidInput
+    from wheelpoly_core.sim.frequency import frequency_grid
+
+    try:
+        return frequency_grid(f_min_hz, f_max_hz, step_hz)
+    except InvalidInput as exc:
+        fail(exc.message)
+
+
+_F_MIN = Annotated[float, typer.Option("--f-min-hz", help="Lowest frequency [Hz].")]
+_F_MAX = Annotated[float, typer.Option("--f-max-hz", help="Highest frequency [Hz].")]
+_F_STEP = Annotated[float, typer.Option("--step-hz", help="Frequency step [Hz].")]
+_SCENARIO = Annotated[
+    Path | None, typer.Option("--scenario", help="Scenario JSON file (default parameters).")
+]
+_SETS = Annotated[
+    list[str] | None,
+    typer.Option("--set", help="Override a parameter, e.g. track.pad_stiffness=120e6."),
+]
+
+
+@cli.command("track-receptance")
+def track_receptance_cmd(
+    transfer_distance_m: Annotated[
+        float | None,
+        typer.Option("--transfer-distance-m", help="Transfer point distance [m] (wheelbase)."),
+    ] = None,
+    f_min_hz: _F_MIN = 1.0,
+    f_max_hz: _F_MAX = 2000.0,
+    step_hz: _F_STEP = 1.0,
+    scenario_path: _SCENARIO = None,
+    sets: _SETS = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
+) -> None:
+    """Point and transfer receptance of one rail, above a pad, at mid-span and bay-averaged."""
+    import numpy as np
+
+    from wheelpoly_core.errors import InvalidInput
+    from wheelpoly_core.sim.frequency import frf_peaks, track_receptance
+
+    scenario = load_scenario(scenario_path, sets)
+    f = _grid_or_fail(f_min_hz, f_max_hz, step_hz)
+    try:
+        rec = track_receptance(scenario, f, transfer_distance_m=transfer_distance_m)
+    except InvalidInput as exc:
+        fail(exc.message)
+    mid = np.abs(rec.mid_span)
+    peaks = [
+        {"frequency_hz": p["frequency_hz"], "magnitude_m_per_n": p["magnitude_kn_per_mm"]}
+        for p in frf_peaks(f, mid)
+    ]
+    if as_json:
+        doc = rec.to_dict()
+        doc["peaks_mid_span"] = peaks
+        print(json.dumps(doc))
+        return
+    print(
+        f"track receptance, one rail (rail section {rec.rail_length_m:g} m, "
+        f"{rec.n_rail_modes} modes): static stiffness {rec.static_stiffness / 1e6:.1f} MN/m "
+        f"at {f[0]:g} Hz"
+    )
+    print(
+        "peaks of the mid-span point receptance: "
+        + ", ".join(f"{p['frequency_hz']:.0f} Hz ({p['magnitude_m_per_n']:.2e} m/N)" for p in peaks)
+    )
+    print("   f Hz   |α| sleeper   |α| mid-span   |α| average   |α| transfer")
+    for fi in (10, 50, 100, 200, 500, 1000, 1500, 2000):
+        i = int(np.argmin(np.abs(f - fi)))
+        print(
+            f"{f[i]:7.0f}   {abs(rec.at_sleeper[i]):.3e}     {abs(rec.mid_span[i]):.3e}"
+            f"      {abs(rec.average[i]):.3e}     {abs(rec.transfer_average[i]):.3e}"
+        )
+
+
+@cli.command("frf")
+def frf_cmd(
+    wheelbase_m: Annotated[
+        float | None,
+        typer.Option("--wheelbase-m", help="Bogie wheelbase [m] (default: the scenario's)."),
+    ] = None,
+    f_min_hz: _F_MIN = 1.0,
+    f_max_hz: _F_MAX = 2000.0,
+    step_hz: _F_STEP = 1.0,
+    scenario_path: _SCENARIO = None,
+    sets: _SETS = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
+) -> None:
+    """|H(f)|, contact force per unit roughness of the leading wheel, for equal in-phase
+    roughness on both wheelsets of the leading bogie (linearised model)."""
+    from wheelpoly_core.errors import InvalidInput
+    from wheelpoly_core.sim.frequency import contact_force_frf
+
+    scenario = load_scenario(scenario_path, sets)
+    try:
+        if wheelbase_m is not None:
+            scenario = scenario.with_overrides({"vehicle.bogie_wheelbase": wheelbase_m})
+        f = _grid_or_fail(f_min_hz, f_max_hz, step_hz)
+        frf = contact_force_frf(scenario, f)
+    except InvalidInput as exc:
+        fail(exc.message)
+    doc = frf.to_dict(0)
+    if as_json:
+        print(json.dumps(doc))
+        return
+    print(
+        f"H(f) of wheel 1L, in-phase roughness on wheelsets 1 and 2 (wheelbase "
+        f"{frf.wheelbase_m:g} m, P0 {doc['static_wheel_load_kn']:.1f} kN, "
+        f"k_H {doc['contact_stiffness_n_per_m'] / 1e9:.2f} GN/m)"
+    )
+    print("  peak f Hz   |H| kN/mm")
+    for p in doc["peaks"]:
+        print(f"  {p['frequency_hz']:9.1f}   {p['magnitude_kn_per_mm']:9.1f}")
