@@ -124,3 +124,30 @@ def test_peak_to_peak_and_deviation_from_mean():
     assert res.oor_mm == pytest.approx(expected / 1000)
     assert defects.max_deviation_from_mean_um(r) <= defects.peak_to_peak_um(r)
     assert defects.max_deviation_from_mean_um(r) == pytest.approx(50.0, abs=1e-9)
+
+
+def test_real_records_one_flat_at_the_deepest_dip(shared_reference):
+    """The 30 device records (wheels with one artificial flat each): a dip deeper than 100 µm
+    below the order-1-removed profile is found once, at its lowest sample (within 5 mm), with
+    a depth within 15 % of that sample's; records without such a dip give no flat."""
+    from wheelpoly_core import spectra
+    from wheelpoly_core.formats import read_profile
+
+    files = sorted((shared_reference / "wheel_roughness_dat").glob("*.dat"))
+    assert len(files) == 30
+    for f in files:
+        res = analyze_profile(read_profile(f.read_bytes()), radius_m=0.4585, allow_partial=True)
+        t = res.tracks[0]
+        q = t.profile_um
+        if not res.partial:
+            q = q - spectra.reconstruct(t.orders, [1], q.shape[0])
+        lowest, i = -float(q.min()), int(np.argmin(q))
+        if lowest > 100:
+            assert len(res.flats) == 1, f.name
+            fl = res.flats[0]
+            c = q.shape[0]
+            d = abs(fl.deepest_position_mm - i) % c
+            assert min(d, c - d) <= 5, f.name
+            assert fl.depth_mm * 1000 == pytest.approx(lowest, rel=0.15), f.name
+        elif lowest < 50:
+            assert res.flats == [], f.name
