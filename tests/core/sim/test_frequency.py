@@ -196,3 +196,27 @@ def test_figures(frf_default):
     assert len(fig.data) == 2 and fig.layout.yaxis.type == "log"
     rec = fr.track_receptance(TRACK, np.arange(10.0, 200.0, 10.0))
     assert len(fr.receptance_figure(rec).data) == 4
+
+
+def test_wheel_receptance_rigid_wheelset_is_an_unsprung_mass():
+    # Rigid wheelset between the primary resonance (~4 Hz) and the bending modes: a force at
+    # one contact (y = −b) moves it by −(1/M + b²/J)/ω² (bounce + roll of a free body);
+    # the primary springs (0.9 MN/m per box vs M ω² ≈ 1.5e8 N/m at 50 Hz) change it < 2 %.
+    sc = Scenario().with_overrides({"wheelset.flexible": False})
+    fe = wheelset_modes(sc.wheelset.fe)
+    f = np.array([50.0, 80.0])
+    w2 = (2 * np.pi * f) ** 2
+    a = fr.wheel_receptance(sc, f)
+    b = sc.wheelset.fe.contact_y_m
+    np.testing.assert_allclose(a[:, 0, 0].real, -(1 / fe.total_mass + b**2 / fe.roll_inertia) / w2,
+                               rtol=0.02)  # fmt: skip
+    # transfer to the other wheel: a small difference of two terms, so 2 % of the point value
+    np.testing.assert_allclose(a[:, 0, 1].real, -(1 / fe.total_mass - b**2 / fe.roll_inertia) / w2,
+                               atol=0.02 * np.abs(a[:, 0, 0]).min())  # fmt: skip
+    # wheelsets of different bogies are coupled only through the soft suspensions
+    assert np.all(np.abs(a[:, 0, 4]) < 1e-3 * np.abs(a[:, 0, 0]))
+    # the flexible wheelset resonates at its first symmetric bending mode: the in-phase
+    # receptance of both wheels (α_00 + α_01) changes sign across it
+    fl = fr.wheel_receptance(Scenario(), [0.9 * fe.frequencies_hz[0], 1.1 * fe.frequencies_hz[0]])
+    s = (fl[:, 0, 0] + fl[:, 0, 1]).real
+    assert s[0] * s[1] < 0
