@@ -108,6 +108,12 @@ def test_fixtures_parse():
     assert j.n_samples == 720 and j.metadata["source_name"] == "a.json"
 
 
+def test_csv_with_semicolons_and_decimal_commas():
+    text = "position_mm;radius_deviation_um\n" + "\n".join(f"{i};{i % 3},5" for i in range(20))
+    p = read_profile(text)
+    assert p.radius_deviation_um[1] == 1.5 and p.n_samples == 20
+
+
 def test_sniffing_and_forced_format():
     text = "position_mm,radius_deviation_um\n" + "\n".join(f"{i},{i % 3}" for i in range(20))
     assert read_profile(text).metadata["format"] == "csv"

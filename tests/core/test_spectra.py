@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from wheelpoly_core import profiles, spectra
 from wheelpoly_core.analysis import analyze_profile
@@ -218,3 +220,24 @@ def test_spike_removal():
     res = analyze_profile(make_profile(x, spiky), spikes=True)
     assert res.orders.amplitude_um[4] == pytest.approx(30.0, abs=0.01)
     assert res.processing["spike_removal"] == {"threshold_um": 20.0, "window_samples": 5}
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    n=st.integers(min_value=400, max_value=3000),
+    drift=st.floats(min_value=-100, max_value=100),
+    amps=st.lists(st.floats(min_value=0.5, max_value=60), min_size=3, max_size=3),
+    orders=st.lists(st.integers(min_value=1, max_value=40), min_size=3, max_size=3, unique=True),
+    phases=st.lists(st.floats(min_value=-3.1, max_value=3.1), min_size=3, max_size=3),
+)
+def test_property_levels_with_drift_any_n(n, drift, amps, orders, phases):
+    """Any N (odd or even), any closure drift: input levels within 0.01 dB, Parseval 1e-9."""
+    harm = {o: (a, ph) for o, a, ph in zip(orders, amps, phases, strict=True)}
+    x = np.arange(n, dtype=float)
+    r = harmonic_sum(x, float(n), harm) + drift * x / n
+    res = analyze_profile(make_profile(x, r), max_order=min(40, n // 4))
+    for o, (a, _) in harm.items():
+        assert res.orders.level_db[o - 1] == pytest.approx(expected_level(a), abs=0.01)
+    ms = res.tracks[0].mean_squares_um2
+    assert ms[1:].sum() == pytest.approx(np.var(res.tracks[0].profile_um), rel=1e-9)
+    assert res.tracks[0].closure_drift_um == pytest.approx(drift, abs=1e-6)

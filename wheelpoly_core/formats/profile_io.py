@@ -15,6 +15,8 @@ Pure functions on bytes/str.  The device export looks like::
 
 CSV: a header ``position_mm,radius_deviation_um[,track_mm]`` (``#`` lines before it hold
 ``key=value`` metadata); several tracks repeat the same positions with their ``track_mm``.
+A header separated by ``;`` (or tabs) switches the delimiter, and then decimal commas are
+accepted.
 JSON: ``{"position_mm": [...], "radius_deviation_um": [...], "track_mm": ..., "metadata": {}}``
 (``radius_deviation_um`` may be a list of lists, one per track; ``position_mm`` may be
 replaced by ``spacing_mm``).
@@ -277,7 +279,9 @@ def _read_csv(text: str) -> RoughnessProfile:
         k += 1
     if k >= len(lines):
         raise InvalidProfile("no header row", field="header")
-    reader = csv.reader(io.StringIO("\n".join(lines[k:])))
+    head = lines[k]
+    delim = ";" if ";" in head else ("\t" if "\t" in head else ",")  # ';' with decimal commas
+    reader = csv.reader(io.StringIO("\n".join(lines[k:])), delimiter=delim)
     header = [h.strip() for h in next(reader)]
     for need in ("position_mm", "radius_deviation_um"):
         if need not in header:
