@@ -649,58 +649,90 @@ def order_track(
 
 def estimate_circumference(
     x: np.ndarray, fs: float, speed_kmh, radius_m: float, *, search: float = 0.05,
-    bins: int = 256,
+    max_harmonic: int = 40,
 ) -> float:  # fmt: skip
     """Estimate the true rolling circumference by maximising the synchronous average.
 
-    For a trial circumference C every sample gets the angle bin ⌊bins·frac(s/C)⌋; the
-    synchronous average (the mean of x per bin over all revolutions) keeps what repeats once
-    per revolution and averages the rest away, so its variance is largest at the true C.
-    The search runs over C₀(1 ± *search*), C₀ = 2πR, first on a few revolutions (a broad
-    maximum), then on ever more revolutions around the best value (coarse to fine).  It
-    needs a signal that is periodic with the wheel (a polygon with several orders, or
-    eccentricity); a single pure order is periodic with C·k/n too and stays ambiguous.
+    The synchronous average of a signal over revolutions of length C keeps exactly its Fourier
+    components at the multiples k/C of the revolution frequency (a comb) and averages the
+    rest away; the C whose comb collects most lines is the true circumference.  Computed in
+    the frequency domain:
+
+    1. resample x to the wheel angle of the nominal circumference C₀ = 2πR
+       (:func:`angle_resample`), so a wheel of circumference C = ρ·C₀ shows its harmonics at
+       the nominal orders k/ρ;
+    2. one zero-padded (4×) Hann periodogram P of the whole record (resolution 1/(4·revs));
+    3. score(ρ) = Σ_{k=1…K} ln max(1, P(k/ρ)/median P), P read as the largest of the 3 bins
+       nearest to k/ρ; ρ on a grid of 1/(2·revs·K) over 1 ± *search*.
+
+    Summing log-ratios instead of power makes a weak line (eccentricity, order 1) count as
+    much as a strong one, which resolves the ambiguity of a dominant order n (periodic with
+    C·k/n too) whenever any other order is present; a signal with a single pure order stays
+    ambiguous.
+
+    Parameters
+    ----------
+    x : ndarray
+        Samples [unit].
+    fs : float
+        Sample rate [Hz].
+    speed_kmh : ndarray or float
+        Speed at every sample [km/h] (≥ 10 km/h throughout).
+    radius_m : float
+        Nominal wheel radius R [m].
+    search : float
+        Relative half-width of the search around C₀.
+    max_harmonic : int
+        Highest harmonic K in the comb.
 
     Returns
     -------
     float
         Circumference [m].
     """
-    from scipy.integrate import cumulative_trapezoid
+    from scipy.fft import next_fast_len, rfft
+    from scipy.signal import get_window
 
     x = np.asarray(x, dtype=np.float64)
-    x = x - x.mean()
-    v = np.broadcast_to(np.asarray(speed_kmh, dtype=np.float64), x.shape) / 3.6
-    s = cumulative_trapezoid(v, dx=1.0 / fs, initial=0.0)
+    v = np.broadcast_to(np.asarray(speed_kmh, dtype=np.float64), x.shape)
+    if float(v.min()) < MIN_TRACKING_SPEED_KMH:
+        raise InvalidRecording(
+            f"circumference estimate needs ≥ {MIN_TRACKING_SPEED_KMH:g} km/h throughout",
+            field="speed_kmh",
+        )
     c0 = 2 * math.pi * radius_m
-    revs_total = s[-1] / c0
-    if revs_total < 4:
-        raise InvalidRecording("too few revolutions to estimate the circumference",
-                               field="speed_kmh")  # fmt: skip
-
-    def score(c, n):
-        k = np.floor((s[:n] / c % 1.0) * bins).astype(np.intp)
-        cnt = np.bincount(k, minlength=bins)
-        sa = np.bincount(k, weights=x[:n], minlength=bins) / np.maximum(cnt, 1)
-        return float(np.mean(sa * sa))
-
-    lo, hi = c0 * (1 - search), c0 * (1 + search)
-    revs = min(8.0, revs_total)
-    best = c0
-    while True:
-        n = int(np.searchsorted(s, revs * c0))
-        n = max(n, 2)
-        # resolution of the maximum ~ C / (revs · highest order); sample it 8 times finer
-        step = c0 / (revs * bins / 8) / 8
-        grid = np.arange(lo, hi + step, step)
-        scores = np.array([score(c, n) for c in grid])
-        best = float(grid[int(np.argmax(scores))])
-        if revs >= revs_total:
-            break
-        width = 4 * step
-        lo, hi = best - width * 4, best + width * 4
-        revs = min(revs * 4, revs_total)
-    return best
+    m = _samples_per_rev(v, fs, c0)
+    theta = wheel_angle_revs(v, fs, c0)
+    revs = float(theta[-1])
+    if revs < 8:
+        raise InvalidRecording(
+            "fewer than 8 revolutions: too short to estimate the circumference",
+            field="speed_kmh",
+        )
+    y = angle_resample(x, theta, m, int(revs * m) + 1)
+    y -= y.mean()
+    y *= get_window("hann", y.size)
+    nfft = next_fast_len(4 * y.size, real=True)
+    p = np.abs(rfft(y, nfft)) ** 2
+    floor = float(np.median(p))
+    if floor <= 0:
+        raise InvalidRecording("the signal is zero", field="acceleration")
+    logratio = np.log(np.maximum(p / floor, 1.0))
+    per_order = nfft / m  # bins per order
+    k_max = int(min(max_harmonic, (m / 2) * (1 - search) - 1))
+    k = np.arange(1, k_max + 1)
+    step = 1.0 / (2 * revs * k_max)
+    rho = np.arange(1 - search, 1 + search + step, step)
+    best_score, best_rho = -np.inf, 1.0
+    for chunk in np.array_split(rho, max(1, rho.size // 4096)):
+        pos = np.rint(k[None, :] / chunk[:, None] * per_order).astype(np.intp)
+        pos = np.clip(pos, 1, p.size - 2)
+        val = np.maximum(np.maximum(logratio[pos - 1], logratio[pos]), logratio[pos + 1])
+        score = val.sum(axis=1)
+        i = int(np.argmax(score))
+        if score[i] > best_score:
+            best_score, best_rho = float(score[i]), float(chunk[i])
+    return best_rho * c0
 
 
 # --------------------------------------------------------------------------------------------
@@ -824,6 +856,10 @@ def analyze_recording(
     require_orders : bool
         Refuse (``InvalidRecording``, field ``speed_kmh``) instead of warning when no order
         result can be given.
+    estimate_circumference_from_signal : bool
+        Estimate the rolling circumference from the signal (:func:`estimate_circumference`,
+        on the longest segment) and use it instead of 2πR for every order (frequency peaks
+        and order tracking); reported as ``circumference_m``.
 
     Returns
     -------
@@ -915,9 +951,18 @@ def analyze_recording(
     psd = sxx[sel[0] : sel[1]].mean(axis=0)
     df = float(f[1] - f[0])
     amp = psd_to_amplitude(psd, df, nperseg)
+    circ = None
+    if estimate_circumference_from_signal:
+        if v_all is None:
+            raise InvalidRecording("a circumference estimate needs the speed", field="speed_kmh")
+        a, b = max(segs, key=lambda ab: ab[1] - ab[0])
+        try:
+            circ = estimate_circumference(x[a:b], fs, v_all[a:b], radius_m)
+        except InvalidRecording as exc:
+            warnings.append(f"no circumference estimate: {exc.problem}")
     f_rot = None
     if constant and speed_mean and speed_mean > 0:
-        f_rot = speed_mean / 3.6 / (2 * math.pi * radius_m)
+        f_rot = speed_mean / 3.6 / (circ or 2 * math.pi * radius_m)
     peaks = tuple(
         Peak(
             frequency_hz=pos,
@@ -950,12 +995,8 @@ def analyze_recording(
     # order tracking
     osp = None
     order_peaks: tuple[Peak, ...] = ()
-    circ = None
     if v_all is not None:
         try:
-            if estimate_circumference_from_signal:
-                a, b = max(segs, key=lambda ab: ab[1] - ab[0])
-                circ = estimate_circumference(x[a:b], fs, v_all[a:b], radius_m)
             m_rev = _samples_per_rev(v_all, fs, circ or 2 * math.pi * radius_m)
             parts = [order_track(x[a:b], fs, v_all[a:b], radius_m, block_revs=block_revs,
                                  overlap=overlap, circumference_m=circ, samples_per_rev=m_rev)

@@ -295,27 +295,43 @@ def test_gaps_split_the_record_and_windows_never_span_them():
     assert any("gap" in w for w in res.warnings)
 
 
-def test_circumference_estimate_from_the_synchronous_average():
-    true_r = R * 1.02  # a worn wheel 2 % larger than the nominal radius given
+@pytest.mark.parametrize("given_over_true", [0.98, 1.0, 1.03])
+def test_circumference_estimate_from_the_synchronous_average(given_over_true):
+    true_r = 0.44
     v = 250.0
     t = np.arange(int(20 * FS)) / FS
     theta = v / 3.6 * t / (2 * math.pi * true_r)
     rng = np.random.default_rng(11)
+    # a strong order 20 with its 2nd harmonic and a weak eccentricity (order 1): a plain
+    # power criterion cannot tell C from 19/20·C (orders 20, 40 → 19, 38); the weak line can
     x = (
-        1.0 * np.sin(2 * np.pi * theta + 0.3)
-        + 0.7 * np.sin(2 * np.pi * 3 * theta)
-        + 2.0 * np.sin(2 * np.pi * 20 * theta)
-        + rng.normal(0, 1.0, t.size)
+        0.3 * np.sin(2 * np.pi * theta + 0.3)
+        + 8.0 * np.sin(2 * np.pi * 20 * theta)
+        + 2.0 * np.sin(2 * np.pi * 40 * theta)
+        + rng.normal(0, 3.0, t.size)
     )
-    c = axlebox.estimate_circumference(x, FS, v, R)
-    # 20 s at 250 km/h = 1390 m ≈ 800 revolutions: the maximum is sharp to ~C/(800·20);
-    # accept 0.05 %
-    assert c == pytest.approx(2 * math.pi * true_r, rel=5e-4)
-    rec = AxleboxRecording(x, FS, speed_kmh=v)
-    res = analyze_recording(rec, radius_m=R, estimate_circumference_from_signal=True)
-    assert res.circumference_m == pytest.approx(2 * math.pi * true_r, rel=5e-4)
-    # with the estimated circumference the orders land on integers again
-    assert res.order_peaks[0].order == pytest.approx(20.0, abs=0.02)
+    given_r = true_r * given_over_true
+    c = axlebox.estimate_circumference(x, FS, v, given_r)
+    # 20 s at 250 km/h ≈ 500 revolutions: grid step 1/(2·500·40) = 2.5e-5; accept 5e-5
+    assert c == pytest.approx(2 * math.pi * true_r, rel=5e-5)
+    if given_over_true != 1.0:
+        rec = AxleboxRecording(x, FS, speed_kmh=v)
+        res = analyze_recording(rec, radius_m=given_r, estimate_circumference_from_signal=True)
+        assert res.circumference_m == pytest.approx(2 * math.pi * true_r, rel=5e-5)
+        # with the estimated circumference the orders land on integers again …
+        assert res.order_peaks[0].order == pytest.approx(20.0, abs=0.01)
+        assert res.peaks[0].order == pytest.approx(20.0, abs=0.01)
+        # … and without it they are off by the radius error
+        plain = analyze_recording(rec, radius_m=given_r)
+        assert plain.order_peaks[0].order == pytest.approx(20 * given_over_true, abs=0.02)
+
+
+def test_circumference_estimate_refuses_standstill_and_short_records():
+    x = np.random.default_rng(16).standard_normal(int(2 * FS))
+    with pytest.raises(InvalidRecording):
+        axlebox.estimate_circumference(x, FS, 0.0, R)
+    with pytest.raises(InvalidRecording, match="fewer than 8"):
+        axlebox.estimate_circumference(x[:2000], FS, 50.0, R)
 
 
 # ------------------------------------------------------------------------------ bad input
