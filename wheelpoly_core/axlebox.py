@@ -662,8 +662,9 @@ def estimate_circumference(
        (:func:`angle_resample`), so a wheel of circumference C = ρ·C₀ shows its harmonics at
        the nominal orders k/ρ;
     2. one zero-padded (4×) Hann periodogram P of the whole record (resolution 1/(4·revs));
-    3. score(ρ) = Σ_{k=1…K} ln max(1, P(k/ρ)/median P), P read as the largest of the 3 bins
-       nearest to k/ρ; ρ on a grid of 1/(2·revs·K) over 1 ± *search*.
+    3. score(ρ) = Σ_{k=1…K} ln max(1, P(k/ρ)/F), P read as the largest of the 3 bins
+       nearest to k/ρ, F = the median of P but at most 60 dB below its maximum; ρ on a grid
+       of 1/(2·revs·K) over 1 ± *search*.
 
     Summing log-ratios instead of power makes a weak line (eccentricity, order 1) count as
     much as a strong one, which resolves the ambiguity of a dominant order n (periodic with
@@ -714,9 +715,11 @@ def estimate_circumference(
     y *= get_window("hann", y.size)
     nfft = next_fast_len(4 * y.size, real=True)
     p = np.abs(rfft(y, nfft)) ** 2
-    floor = float(np.median(p))
-    if floor <= 0:
+    if float(p.max()) <= 0:
         raise InvalidRecording("the signal is zero", field="acceleration")
+    # broadband floor; at most 60 dB below the strongest line, so that a noise-free signal
+    # does not count the far side lobes of its lines as lines
+    floor = max(float(np.median(p)), 1e-6 * float(p.max()))
     logratio = np.log(np.maximum(p / floor, 1.0))
     per_order = nfft / m  # bins per order
     k_max = int(min(max_harmonic, (m / 2) * (1 - search) - 1))

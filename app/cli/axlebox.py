@@ -30,6 +30,13 @@ def analyze_axlebox(
         str | None,
         typer.Option("--unit", help="Unit of a bare 'accel' column, and of the report: m/s2|g."),
     ] = None,
+    estimate_circumference: Annotated[
+        bool,
+        typer.Option(
+            "--estimate-circumference",
+            help="Estimate the rolling circumference from the signal and use it for orders.",
+        ),
+    ] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print the analysis as JSON.")] = False,
 ) -> None:
     """Moving RMS, spectral peaks mapped to wheel orders, and the order spectrum."""
@@ -46,7 +53,10 @@ def analyze_axlebox(
             data, filename=path.name, unit=unit, sample_rate_hz=sample_rate_hz,
             speed_kmh=speed_kmh,
         )  # fmt: skip
-        result = analyze_recording(rec, radius_m=radius_m, window_s=window_s, unit=unit)
+        result = analyze_recording(
+            rec, radius_m=radius_m, window_s=window_s, unit=unit,
+            estimate_circumference_from_signal=estimate_circumference,
+        )  # fmt: skip
     except InvalidInput as exc:
         fail(f"{path.name}: {exc.message}")
     d = result.to_dict()
@@ -67,6 +77,8 @@ def analyze_axlebox(
     for p in d["peaks"]:
         order = f"{p['order']:.2f}" if p["order"] is not None else "-"
         typer.echo(f"        {p['frequency_hz']:12.2f}   {p['level']:10.4g} {u}   {order}")
+    if d["circumference_m"] is not None:
+        typer.echo(f"circumference estimated from the signal: {d['circumference_m']:.4f} m")
     if d["order_spectrum"] is not None:
         typer.echo("order peaks (order tracking):")
         for p in d["order_peaks"]:

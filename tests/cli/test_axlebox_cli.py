@@ -87,3 +87,22 @@ def test_missing_file(tmp_path):
     res = run(tmp_path / "missing.csv", "--radius-m", 0.43)
     assert res.exit_code == 2
     assert "cannot read" in res.stderr
+
+
+def test_circumference_option(tmp_path):
+    fs, v, true_c = 2000.0, 200.0, 2.8
+    t = np.arange(int(15 * fs)) / fs
+    theta = v / 3.6 * t / true_c
+    x = 0.5 * np.sin(2 * np.pi * theta) + 3.0 * np.sin(2 * np.pi * 15 * theta)
+    rec = AxleboxRecording(x, fs, speed_kmh=v)
+    path = tmp_path / "r.parquet"
+    path.write_bytes(write_axlebox_parquet(rec))
+    res = run(path, "--radius-m", 0.44, "--estimate-circumference", "--json")
+    assert res.exit_code == 0, res.output
+    d = json.loads(res.stdout)
+    # ≈ 300 revolutions: grid 1/(2·300·40) ≈ 4e-5
+    assert d["circumference_m"] == pytest.approx(true_c, rel=1e-4)
+    assert d["peaks"][0]["order"] == pytest.approx(15.0, abs=0.01)
+    res = run(path, "--radius-m", 0.44, "--estimate-circumference")
+    line = next(ln for ln in res.stdout.splitlines() if ln.startswith("circumference"))
+    assert float(line.split(":")[1].split()[0]) == pytest.approx(true_c, rel=1e-4)
