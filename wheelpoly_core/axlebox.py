@@ -664,7 +664,8 @@ def estimate_circumference(
     2. one zero-padded (4×) Hann periodogram P of the whole record (resolution 1/(4·revs));
     3. score(ρ) = Σ_{k=1…K} ln max(1, P(k/ρ)/F), P read as the largest of the 3 bins
        nearest to k/ρ, F = the median of P but at most 60 dB below its maximum; ρ on a grid
-       of 1/(2·revs·K) over 1 ± *search*.
+       of 1/(2·revs·K) over 1 ± *search*; then refined on a 20× finer grid around the best
+       value with P linearly interpolated at the exact comb positions.
 
     Summing log-ratios instead of power makes a weak line (eccentricity, order 1) count as
     much as a strong one, which resolves the ambiguity of a dominant order n (periodic with
@@ -735,7 +736,12 @@ def estimate_circumference(
         i = int(np.argmax(score))
         if score[i] > best_score:
             best_score, best_rho = float(score[i]), float(chunk[i])
-    return best_rho * c0
+    # refine: the 3-bin maximum makes a plateau ~2 bins wide; score the exact comb positions
+    # (linear interpolation of the log-ratio) on a 20× finer grid across it
+    fine = best_rho + np.linspace(-4 * step, 4 * step, 161)
+    pos = k[None, :] / fine[:, None] * per_order
+    score = np.interp(pos, np.arange(p.size), logratio).sum(axis=1)
+    return float(fine[int(np.argmax(score))]) * c0
 
 
 # --------------------------------------------------------------------------------------------
