@@ -216,6 +216,14 @@ def frf_cmd(
         float | None,
         typer.Option("--wheelbase-m", help="Bogie wheelbase [m] (default: the scenario's)."),
     ] = None,
+    speed_kmh: Annotated[
+        float | None,
+        typer.Option(
+            "--speed-kmh",
+            help="Correct the rail receptances for contacts moving at this speed [km/h] "
+            "(default: contacts at rest).",
+        ),
+    ] = None,
     f_min_hz: _F_MIN = 1.0,
     f_max_hz: _F_MAX = 2000.0,
     step_hz: _F_STEP = 1.0,
@@ -233,7 +241,7 @@ def frf_cmd(
         if wheelbase_m is not None:
             scenario = scenario.with_overrides({"vehicle.bogie_wheelbase": wheelbase_m})
         f = _grid_or_fail(f_min_hz, f_max_hz, step_hz)
-        frf = contact_force_frf(scenario, f)
+        frf = contact_force_frf(scenario, f, speed_kmh=speed_kmh)
     except InvalidInput as exc:
         fail(exc.message)
     doc = frf.to_dict(0)
@@ -242,7 +250,9 @@ def frf_cmd(
         return
     print(
         f"H(f) of wheel 1L, in-phase roughness on wheelsets 1 and 2 (wheelbase "
-        f"{frf.wheelbase_m:g} m, P0 {doc['static_wheel_load_kn']:.1f} kN, "
+        f"{frf.wheelbase_m:g} m, "
+        + ("contacts at rest" if speed_kmh is None else f"moving at {speed_kmh:g} km/h")
+        + f", P0 {doc['static_wheel_load_kn']:.1f} kN, "
         f"k_H {doc['contact_stiffness_n_per_m'] / 1e9:.2f} GN/m)"
     )
     print("  peak f Hz   |H| kN/mm")

@@ -77,6 +77,7 @@ __all__ = [
     "frf_peaks",
     "rail_receptance",
     "receptance_figure",
+    "smeared_rail_receptance",
     "track_receptance",
     "wheel_receptance",
 ]
@@ -207,6 +208,66 @@ def rail_receptance(
             corr = np.linalg.solve(a_sym, r_sc)
             sym[lo : lo + nf] = r_cc - np.swapaxes(r_sc, 1, 2) @ corr
     return sym, anti
+
+
+def smeared_rail_receptance(track: Track, speed: float, frequencies_hz, xi) -> np.ndarray:
+    """Receptance of an infinite Timoshenko rail on the pads smeared into a continuous
+    foundation (k_f = k_pad/d, c_f = c_pad/d, rigid ground), for a harmonic load moving at
+    ``speed`` [m/s] in +x, observed at a fixed distance ``xi`` [m] from the load in the moving
+    frame (ξ > 0 ahead of it) [m/N].
+
+    With z = w(ξ) e^{iωt}, ξ = x − vt, each wavenumber k of the load is seen by the (fixed)
+    track at the frequency Ω = ω − kv:
+
+        α(ξ, ω) = (1/2π) ∫ e^{ikξ} / D(k, ω − kv) dk,
+        D(k, Ω) = −mΩ² + k_f + iΩc_f + κGA k² (EIk² − ρIΩ²) / (κGA + EIk² − ρIΩ²),
+
+    evaluated exactly by residues (D⁻¹ = B/Q with Q a quartic in k): for ξ ≥ 0 the roots in
+    the upper half-plane, i Σ e^{ik_jξ} B(k_j)/Q'(k_j), for ξ < 0 those in the lower one with
+    −i.  ``speed = 0`` gives the stationary receptance.  Valid below the critical speed.
+
+    Returns
+    -------
+    ndarray, shape (n_f, n_xi), complex
+    """
+    t = track
+    kga = t.rail_shear_coefficient * t.rail_shear_modulus * t.rail_area
+    ei = t.rail_youngs_modulus * t.rail_inertia
+    m, ri = t.rail_mass_per_length, t.rail_density * t.rail_inertia
+    kf, cf = t.pad_stiffness / t.sleeper_spacing, t.pad_damping / t.sleeper_spacing
+    v = float(speed)
+    w = 2 * np.pi * _freqs(frequencies_hz)
+    xi = np.atleast_1d(np.asarray(xi, dtype=float))
+    z = np.zeros_like(w)
+    # A(k) = −mΩ² + k_f + iΩc_f, B(k) = κGA + EIk² − ρIΩ², Ω = ω − vk (ascending powers of k)
+    a = (-m * w**2 + kf + 1j * cf * w, 2 * m * w * v - 1j * cf * v + z, -m * v**2 + z)
+    b = (kga - ri * w**2 + 0j * z, 2 * ri * w * v + 0j * z, ei - ri * v**2 + 0j * z)
+    c = (-kga * ri * w**2, 2 * kga * ri * w * v, kga * (ei - ri * v**2) + z)
+    q = np.stack(
+        [
+            a[0] * b[0],
+            a[0] * b[1] + a[1] * b[0],
+            a[0] * b[2] + a[1] * b[1] + a[2] * b[0] + c[0],
+            a[1] * b[2] + a[2] * b[1] + c[1],
+            a[2] * b[2] + c[2],
+        ],
+        axis=1,
+    )
+    comp = np.zeros((w.size, 4, 4), dtype=complex)
+    comp[:, 1:, :-1] = np.eye(3)
+    comp[:, :, -1] = -q[:, :4] / q[:, 4:5]
+    k = np.linalg.eigvals(comp)  # (n_f, 4) roots of Q
+    dq = q[:, 1:2] + 2 * q[:, 2:3] * k + 3 * q[:, 3:4] * k**2 + 4 * q[:, 4:5] * k**3
+    res = (b[0][:, None] + b[1][:, None] * k + b[2][:, None] * k**2) / dq
+    up = k.imag > 0
+    out = np.empty((w.size, xi.size), dtype=complex)
+    for i, x in enumerate(xi):
+        e = np.exp(1j * k * x) * res
+        if x >= 0:
+            out[:, i] = 1j * np.sum(np.where(up, e, 0), axis=1)
+        else:
+            out[:, i] = -1j * np.sum(np.where(~up, e, 0), axis=1)
+    return out
 
 
 def _bay_points(track: Track, offsets, n_average: int) -> tuple[np.ndarray, np.ndarray]:
@@ -433,6 +494,8 @@ class ContactForceFRF:
     static_wheel_load : float
         P₀ [N].
     wheelbase_m, rail_length_m : float
+    speed_kmh : float or None
+        Speed of the moving-load correction (None: contacts at rest).
     n_rail_modes, n_wheelset_modes : int
     """
 
@@ -445,6 +508,7 @@ class ContactForceFRF:
     contact_receptance: float
     static_wheel_load: float
     wheelbase_m: float
+    speed_kmh: float | None
     rail_length_m: float
     n_rail_modes: int
     n_wheelset_modes: int
@@ -462,6 +526,7 @@ class ContactForceFRF:
         return {
             "wheel": wheel,
             "wheelbase_m": self.wheelbase_m,
+            "speed_kmh": self.speed_kmh,
             "static_wheel_load_kn": self.static_wheel_load / 1e3,
             "contact_stiffness_n_per_m": 1.0 / self.contact_receptance,
             "rail_length_m": self.rail_length_m,
@@ -499,6 +564,7 @@ def contact_force_frf(
     roughness=None,
     rail_length: float | None = None,
     n_average: int = 8,
+    speed_kmh: float | None = None,
 ) -> ContactForceFRF:
     """Contact force per unit roughness H(f) of every wheel, with the coupling of the
     wheelsets of a bogie through the rail (and of all wheels through the vehicle).
@@ -517,6 +583,13 @@ def contact_force_frf(
         Rail section of the frequency model [m] (default 40 m).
     n_average : int
         Contact positions over one sleeper bay for the averaged rail receptance (default 8).
+    speed_kmh : float, optional
+        Running speed [km/h]: corrects the same-rail point and wheelbase-transfer
+        receptances for the motion of the contacts, α ← α + (α_mov − α_rest)·g with the
+        smeared-track receptances of :func:`smeared_rail_receptance` and g = α/α_rest (the
+        discrete-to-smeared ratio, magnitude capped at 2).  This makes the rail transfer
+        between the wheelsets non-reciprocal (waves run with / against the motion).
+        None (default): contacts at rest, valid for v ≪ the bending-wave speed.
 
     Returns
     -------
@@ -554,6 +627,18 @@ def contact_force_frf(
         return out
 
     same, other = pair(0.5 * (sym + anti)), pair(0.5 * (sym - anti))
+    if speed_kmh is not None:
+        if not (np.isfinite(speed_kmh) and speed_kmh >= 0):
+            raise InvalidParameter("must be a finite number >= 0", field="speed_kmh")
+        xi = [0.0, wb, -wb]  # leading wheel is ahead (+W) of the trailing one
+        mov = smeared_rail_receptance(sc.track, speed_kmh / 3.6, f, xi)
+        rest = smeared_rail_receptance(sc.track, 0.0, f, xi)
+        for (i, j), col in (((0, 0), 0), ((1, 1), 0), ((0, 1), 1), ((1, 0), 2)):
+            # the smeared track's change, scaled by discrete/smeared (|scale| <= 2, so a
+            # near-zero smeared transfer cannot blow it up)
+            g = same[:, i, j] / rest[:, col]
+            g = np.where(np.abs(g) > 2, 2 * g / np.abs(g), g)
+            same[:, i, j] += (mov[:, col] - rest[:, col]) * g
     rail = np.zeros((f.size, 8, 8), dtype=complex)
     for bogie in (0, 1):
         for a in range(2):
@@ -583,6 +668,7 @@ def contact_force_frf(
         contact_receptance=1.0 / k_h,
         static_wheel_load=p0,
         wheelbase_m=wb,
+        speed_kmh=speed_kmh,
         rail_length_m=sec.rail_length,
         n_rail_modes=rail_modes(sec).n_modes,
         n_wheelset_modes=vm.n_wheelset_modes,

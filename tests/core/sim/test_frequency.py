@@ -220,3 +220,32 @@ def test_wheel_receptance_rigid_wheelset_is_an_unsprung_mass():
     fl = fr.wheel_receptance(Scenario(), [0.9 * fe.frequencies_hz[0], 1.1 * fe.frequencies_hz[0]])
     s = (fl[:, 0, 0] + fl[:, 0, 1]).real
     assert s[0] * s[1] < 0
+
+
+def test_smeared_rail_receptance_vs_winkler_and_quadrature():
+    # Euler limit (stiff shear, no rotary inertia), at rest, static: w(ξ) = Pβ/(2k)
+    # e^{−β|ξ|}(cos β|ξ| + sin β|ξ|) (Hetényi's beam on elastic foundation).
+    euler = dataclasses.replace(TRACK, rail_shear_modulus=1e18, rail_density=1e-6)
+    k = TRACK.pad_stiffness / TRACK.sleeper_spacing
+    beta = (k / (4 * EI)) ** 0.25
+    xi = np.array([0.0, 0.7, -1.9])
+    got = fr.smeared_rail_receptance(euler, 0.0, [0.0], xi)[0]
+    bx = beta * np.abs(xi)
+    ref = beta / (2 * k) * np.exp(-bx) * (np.cos(bx) + np.sin(bx))
+    np.testing.assert_allclose(got.real, ref, rtol=1e-6)
+    # moving load, residues vs brute-force quadrature of (1/2π)∫ e^{ikξ}/D(k, ω − kv) dk
+    v, f = 300 / 3.6, np.array([216.0, 494.0])
+    got = fr.smeared_rail_receptance(TRACK, v, f, [0.0, 2.5, -2.5])
+    kk = np.linspace(-400, 400, 800001)
+    kf, cf = k, TRACK.pad_damping / TRACK.sleeper_spacing
+    for i, fi in enumerate(f):
+        om = 2 * np.pi * fi - kk * v
+        shear = KGA * kk**2 * (EI * kk**2 - RHO_I * om**2) / (KGA + EI * kk**2 - RHO_I * om**2)
+        d = -M_RAIL * om**2 + kf + 1j * om * cf + shear
+        for j, x in enumerate([0.0, 2.5, -2.5]):
+            ref = np.trapezoid(np.exp(1j * kk * x) / d, kk) / (2 * np.pi)
+            if x == 0:  # tail beyond |k| = 400: D → (κGA − m v²) k²
+                ref += 1 / (np.pi * (KGA - M_RAIL * v**2) * kk[-1])
+            assert abs(got[i, j] - ref) < 1e-4 * abs(got[i, 0])
+    # motion breaks reciprocity of the transfer: ahead and behind differ
+    assert abs(got[0, 1] - got[0, 2]) > 0.1 * abs(got[0, 1])

@@ -55,3 +55,14 @@ def test_track_receptance_json():
     assert any(900 < p["frequency_hz"] < 1100 for p in d["peaks_mid_span"])  # pinned-pinned
     res = runner.invoke(cli, ["track-receptance", "--step-hz", "50"])
     assert res.exit_code == 0 and "static stiffness" in res.stdout
+
+
+def test_frf_speed_option():
+    res = runner.invoke(cli, ["frf", "--speed-kmh", "300", "--step-hz", "10", "--json"])
+    assert res.exit_code == 0, res.output
+    d = json.loads(res.stdout)
+    assert d["speed_kmh"] == 300.0
+    ref = contact_force_frf(Scenario(), frequency_grid(1, 2000, 10), speed_kmh=300.0)
+    np.testing.assert_allclose(d["magnitude_kn_per_mm"], ref.magnitude_kn_per_mm(), rtol=1e-10)
+    bad = runner.invoke(cli, ["frf", "--speed-kmh", "-5"])
+    assert bad.exit_code == 2 and "speed_kmh" in bad.output

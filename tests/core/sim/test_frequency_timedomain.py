@@ -9,11 +9,10 @@ below 6 % of the static load, so the Hertz nonlinearity stays < 2 %.  Tolerance 
 issue's): the residue comes from the time-varying support under the moving wheel that the
 bay-averaged receptance replaces by its mean, and from the Hertz nonlinearity.
 
-The frequency model treats the contact points as fixed (moving roughness, standing vehicle).
-At 40 km/h (v/c_bending < 1 %) this holds for the whole bogie; at 300 km/h the wave
-transit between the two wheelsets of a bogie shifts the phase of the rail transfer term
-(Doppler, ~ 10 % of the bending wave speed), so there the check is made for roughness on
-the leading wheelset only, whose own force is governed by its point receptance.
+Without ``speed_kmh`` the frequency model treats the contact points as fixed. At 40 km/h
+(v/c_bending ~ 1 %) that holds for the whole bogie; at 300 km/h the wave transit between the
+two wheelsets of a bogie shifts the phase of the rail transfer term (v ~ 10 % of the bending
+wave speed at 200 Hz), which ``contact_force_frf(..., speed_kmh=300)`` corrects.
 """
 
 from __future__ import annotations
@@ -30,7 +29,7 @@ AMPS = (20e-6, 5e-6)
 TARGET_HZ = (216.0, 494.0)
 
 
-def fitted_amplitudes(speed_kmh: float, revolutions: float, wheels: list[int]):
+def fitted_amplitudes(speed_kmh: float, revolutions: float, wheels: list[int], moving=False):
     v = speed_kmh / 3.6
     orders = [round(f * 2 * np.pi * R / v) for f in TARGET_HZ]
     f = np.array([n * v / (2 * np.pi * R) for n in orders])
@@ -50,19 +49,25 @@ def fitted_amplitudes(speed_kmh: float, revolutions: float, wheels: list[int]):
     amp = np.hypot(coef[0:-1:2], coef[1:-1:2])  # (n_f, 8)
     pattern = np.zeros(8)
     pattern[wheels] = 1.0
-    frf = contact_force_frf(SC, f, roughness=pattern)
+    frf = contact_force_frf(SC, f, roughness=pattern, speed_kmh=speed_kmh if moving else None)
+    rest = contact_force_frf(SC, f, roughness=pattern)
     pred = np.abs(frf.H) * np.array(AMPS)[:, None]
-    return amp, pred, rough_run
+    pred_rest = np.abs(rest.H) * np.array(AMPS)[:, None]
+    return amp, pred, pred_rest, rough_run
 
 
 def test_bogie_in_phase_roughness_at_low_speed():
-    amp, pred, run = fitted_amplitudes(40.0, 3.0, [0, 1, 2, 3])
+    amp, pred, _, run = fitted_amplitudes(40.0, 3.0, [0, 1, 2, 3], moving=True)
     assert run.contact_loss_events.sum() == 0
     for j in (0, 2):  # leading and trailing wheelset, left wheel
         np.testing.assert_allclose(amp[:, j], pred[:, j], rtol=0.05)
 
 
-def test_leading_wheelset_roughness_at_300_kmh():
-    amp, pred, _ = fitted_amplitudes(300.0, 10.0, [0, 1])
-    np.testing.assert_allclose(amp[:, 0], pred[:, 0], rtol=0.05)
+def test_bogie_in_phase_roughness_at_300_kmh_needs_the_moving_load_correction():
+    amp, pred, pred_rest, run = fitted_amplitudes(300.0, 12.0, [0, 1, 2, 3], moving=True)
+    assert run.contact_loss_events.sum() == 0
+    for j in (0, 2):
+        np.testing.assert_allclose(amp[:, j], pred[:, j], rtol=0.05)
+    # the contacts-at-rest model misses the wave transit between the wheelsets by > 8 %
+    assert np.max(np.abs(amp[:, [0, 2]] / pred_rest[:, [0, 2]] - 1)) > 0.08
     assert amp[:, 0] == pytest.approx(amp[:, 1], rel=1e-6)  # left/right symmetry
