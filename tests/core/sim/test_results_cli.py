@@ -1,0 +1,104 @@
+"""Result object, simulated recordings and the `wheelpoly simulate` command."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from wheelpoly_core.errors import InvalidParameter
+from wheelpoly_core.sim import MODEL_VERSION, harmonic, simulate, wheel_roughness
+
+
+@pytest.fixture(scope="module")
+def result(short_scenario):
+    r = harmonic(20, 2e-5)
+    return simulate(short_scenario, wheel_roughness({"1L": r, "1R": r}), revolutions=1.5)
+
+
+def test_metadata_and_named_arrays(result):
+    m = result.metadata
+    assert m["dt_s"] == 2e-5 and m["rail_length_m"] == 36.0 and m["model_version"] == MODEL_VERSION
+    assert m["n_rail_modes"] > 100 and m["n_wheelset_modes"] == 10 and m["wall_time_s"] > 0
+    n = result.time.size
+    assert result.contact_force.shape == (n, 8) and result.axlebox_acceleration.shape == (n, 8)
+    assert result.time[1] == pytest.approx(1e-4)  # 10 kHz output
+    # wheel angle advances by v/R
+    v = 300 / 3.6
+    np.testing.assert_allclose(np.diff(result.wheel_angle[:, 0]), v / 0.43 * 1e-4, rtol=1e-9)
+    df = result.to_pandas()
+    assert df.index.name == "time_s" and "contact_force_1L" in df and "rail_deflection_4R" in df
+    assert np.all(result.max_contact_force >= result.contact_force.max(axis=0) - 1e-9)
+
+
+def test_summary_json_shape(result):
+    doc = result.to_dict()
+    w = doc["wheels"][0]
+    assert (w["wheelset"], w["side"]) == (1, "L")
+    assert set(w) >= {
+        "max_contact_force_kn",
+        "min_contact_force_kn",
+        "contact_loss_fraction",
+        "dominant_frequencies_hz",
+    }
+    # order 20 at 300 km/h: f = N v / (2πR) = 617 Hz is the strongest line (resolution ±20 Hz)
+    assert w["dominant_frequencies_hz"][0] == pytest.approx(
+        20 * 300 / 3.6 / (2 * np.pi * 0.43), abs=20
+    )
+    assert set(doc["run"]) >= {
+        "wall_time_s",
+        "dt_s",
+        "n_rail_modes",
+        "rail_length_m",
+        "simulated_time_s",
+    }
+    json.dumps(doc)
+
+
+def test_figures_and_axlebox_recording(result):
+    fig = result.plot_time_history()
+    assert len(fig.data) == 2
+    assert len(result.plot_spectrum().data) == 1
+    rec = result.axlebox_recording("1L")
+    assert rec.sample_rate_hz == 10_000.0
+    try:
+        from wheelpoly_core.formats import read_axlebox
+    except ImportError:  # pragma: no cover - the axle-box formats are written in parallel
+        pytest.skip("axle-box formats not available")
+    back = read_axlebox(result.write_axlebox("1L", "csv"), filename="sim.csv")
+    np.testing.assert_allclose(back.acceleration, rec.acceleration, rtol=1e-12, atol=1e-12)
+    with pytest.raises(InvalidParameter, match="fmt"):
+        result.write_axlebox("1L", "xlsx")
+
+
+def test_rail_too_short_is_refused(short_scenario):
+    with pytest.raises(InvalidParameter, match=r"track\.rail_length"):
+        simulate(short_scenario, None, revolutions=15)
+
+
+def test_simulate_command_json():
+    from app.cli import cli
+
+    runner = CliRunner()
+    args = ["simulate", "--speed-kmh", "300", "--order", "20", "--amplitude-mm", "0.3"]
+    args += ["--revolutions", "1", "--set", "track.rail_length=34", "--rigid-wheelset", "--json"]
+    out = runner.invoke(cli, args)
+    assert out.exit_code == 0, out.output
+    doc = json.loads(out.stdout)
+    assert [(w["wheelset"], w["side"]) for w in doc["wheels"]][:2] == [(1, "L"), (1, "R")]
+    assert doc["wheels"][0]["min_contact_force_kn"] == 0.0
+    assert doc["wheels"][0]["contact_loss_fraction"] > 0
+    assert doc["wheels"][4]["contact_loss_fraction"] == 0
+    assert doc["run"]["rail_length_m"] == 34.0 and doc["run"]["dt_s"] == 2e-5
+
+
+def test_simulate_command_errors():
+    from app.cli import cli
+
+    runner = CliRunner()
+    out = runner.invoke(cli, ["simulate", "--speed-kmh", "300", "--set", "track.bogus=1"])
+    assert out.exit_code == 2 and "track.bogus" in out.output
+    out = runner.invoke(cli, ["simulate", "--speed-kmh", "300", "--order", "20"])
+    assert out.exit_code == 2 and "--amplitude-mm" in out.output
