@@ -37,7 +37,7 @@ def test_json_round_trip_including_wheelset_fe():
 def test_overrides_parse_strings_and_name_bad_keys():
     s = Scenario().with_overrides({"track.pad_stiffness": "120e6", "track.rigid_slab": "true"})
     assert s.track.pad_stiffness == 120e6 and s.track.rigid_slab is True
-    with pytest.raises(InvalidParameter, match="track.pad_stifness"):
+    with pytest.raises(InvalidParameter, match=r"track\.pad_stifness"):
         Scenario().with_overrides({"track.pad_stifness": 1.0})
     with pytest.raises(InvalidParameter, match="expected a number"):
         Scenario().with_overrides({"track.pad_stiffness": "soft"})
