@@ -115,32 +115,79 @@ class Result:
         )
 
 
+class Connection:
+    """A minimal HTTP/1.1 keep-alive client for GETs (the load generator shares the two cores
+    with the server: httpx costs several times more CPU per request than this)."""
+
+    def __init__(self, host: str, port: int):
+        self.host, self.port = host, port
+        self.reader = self.writer = None
+
+    async def get(self, path: str, headers: dict[str, str]) -> int:
+        if self.writer is None:
+            self.reader, self.writer = await asyncio.open_connection(self.host, self.port)
+        head = "".join(f"{k}: {v}\r\n" for k, v in headers.items())
+        self.writer.write(f"GET {path} HTTP/1.1\r\nHost: {self.host}\r\n{head}\r\n".encode())
+        raw = await self.reader.readuntil(b"\r\n\r\n")
+        lines = raw.decode("latin-1").split("\r\n")
+        status = int(lines[0].split()[1])
+        length = 0
+        for line in lines[1:]:
+            name, _, value = line.partition(":")
+            if name.lower() == "content-length":
+                length = int(value)
+            elif name.lower() == "transfer-encoding" and "chunked" in value.lower():
+                raise RuntimeError("chunked responses are not supported by this client")
+        if length:
+            await self.reader.readexactly(length)
+        return status
+
+    async def close(self):
+        if self.writer is not None:
+            self.writer.close()
+            await self.writer.wait_closed()
+            self.reader = self.writer = None
+
+
 async def run_load(name, base, make_request, *, clients, total, max_seconds) -> Result:
-    """``clients`` workers share ``total`` requests; stop early after ``max_seconds``."""
+    """``clients`` workers share ``total`` requests; stop early after ``max_seconds``.
+
+    ``make_request(conn, i, rng)`` returns the status code; ``conn`` is a keep-alive
+    :class:`Connection` or, for uploads (``make_request.httpx = True``), an httpx client.
+    """
     import httpx
 
     latencies: list[float] = []
     statuses: dict[int | str, int] = {}
     counter = iter(range(total))
     deadline = time.perf_counter() + max_seconds
+    host, port = base.removeprefix("http://").split(":")
+    use_httpx = getattr(make_request, "httpx", False)
     limits = httpx.Limits(max_connections=clients, max_keepalive_connections=clients)
-    async with httpx.AsyncClient(base_url=base, limits=limits, timeout=10.0) as http:
 
-        async def worker(w: int):
-            rng = random.Random(w)
+    async def worker(w: int, http):
+        rng = random.Random(w)
+        conn = http if use_httpx else Connection(host, int(port))
+        try:
             for i in counter:
                 if time.perf_counter() > deadline:
                     return
                 t0 = time.perf_counter()
                 try:
-                    code = (await make_request(http, i, rng)).status_code
-                except httpx.HTTPError as exc:  # timeouts count, as errors, with their latency
-                    code = type(exc).__name__
+                    code = await asyncio.wait_for(make_request(conn, i, rng), timeout=10.0)
+                except (httpx.HTTPError, OSError, asyncio.IncompleteReadError, TimeoutError) as exc:
+                    code = type(exc).__name__  # counted, with its latency
+                    if not use_httpx:
+                        await conn.close()
                 latencies.append((time.perf_counter() - t0) * 1e3)
                 statuses[code] = statuses.get(code, 0) + 1
+        finally:
+            if not use_httpx:
+                await conn.close()
 
+    async with httpx.AsyncClient(base_url=base, limits=limits, timeout=10.0) as http:
         t_start = time.perf_counter()
-        await asyncio.gather(*(worker(w) for w in range(clients)))
+        await asyncio.gather(*(worker(w, http) for w in range(clients)))
         elapsed = time.perf_counter() - t_start
     return Result(name, len(latencies), elapsed, latencies, statuses)
 
@@ -157,21 +204,21 @@ async def scenarios(base: str, keys: dict, wheels: list[str], args) -> list[Resu
         n_wheels = len(r.json().get("wheels", []))
     print(f"fleet health: {n_wheels} wheels, {len(r.content)} bytes, ETag {etag}")
 
-    async def healthz(http, i, rng):
-        return await http.get("/healthz")
+    async def healthz(conn, i, rng):
+        return await conn.get("/healthz", {})
 
-    async def fleet(http, i, rng):
-        return await http.get("/api/v1/fleet/health", headers=reader)
+    async def fleet(conn, i, rng):
+        return await conn.get("/api/v1/fleet/health", reader)
 
-    async def fleet_304(http, i, rng):
-        return await http.get("/api/v1/fleet/health", headers={**reader, "If-None-Match": etag})
+    async def fleet_304(conn, i, rng):
+        return await conn.get("/api/v1/fleet/health", {**reader, "If-None-Match": etag})
 
-    async def wheel(http, i, rng):
-        return await http.get(f"/api/v1/wheels/{rng.choice(wheels)}/health", headers=reader)
+    async def wheel(conn, i, rng):
+        return await conn.get(f"/api/v1/wheels/{rng.choice(wheels)}/health", reader)
 
     common = {"clients": args.clients, "total": args.requests, "max_seconds": args.seconds}
     results = []
-    # warm-up (connections, caches, imports), not reported
+    # warm-up (connections, caches, imports), not reported; then the baseline
     await run_load("warm-up", base, wheel, clients=args.clients, total=300, max_seconds=10)
     results.append(await run_load("baseline GET /healthz (no database)", base, healthz, **common))
     results.append(
@@ -187,7 +234,10 @@ async def scenarios(base: str, keys: dict, wheels: list[str], args) -> list[Resu
     async def upload(http, i, rng):
         fields, data = bodies[i]
         files = {"file": (f"bench-{i}.dat", data, "application/octet-stream")}
-        return await http.post("/api/v1/profiles", data=fields, files=files, headers=uploader)
+        resp = await http.post("/api/v1/profiles", data=fields, files=files, headers=uploader)
+        return resp.status_code
+
+    upload.httpx = True
 
     results.append(
         await run_load(
@@ -210,6 +260,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--uploads", type=int, default=300)
     parser.add_argument("--upload-clients", type=int, default=8)
     args = parser.parse_args(argv)
+    sys.stdout.reconfigure(line_buffering=True)
 
     with tempfile.TemporaryDirectory(prefix="wheelpoly-bench-") as tmp:
         data_dir = Path(tmp)
