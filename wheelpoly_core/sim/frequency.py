@@ -37,6 +37,10 @@ receptances are averaged (complex mean) over ``n_average`` contact positions eve
 over one sleeper bay; the two bogies are coupled through the vehicle only (the rail transfer
 over the bogie-centre distance, 15 m, is neglected).
 
+**Moving contacts** (optional ``speed_kmh``): the same-rail point and wheelbase-transfer
+receptances get the change that motion causes on a rail on smeared pads
+(:func:`smeared_rail_receptance`, exact by residues), scaled by the discrete/smeared ratio.
+
 **Contact force per unit roughness**: with roughness r_j on wheel j (radius deviation,
 positive outward, which compresses the contact) the linearised contact law
 P = k_H (z_wheel − z_rail + r) gives
