@@ -458,6 +458,26 @@ def window_psds(x: np.ndarray, fs: float, nperseg: int, noverlap: int):
     return rfftfreq(nperseg, 1.0 / fs), p
 
 
+def _psd_sum(x: np.ndarray, fs: float, nperseg: int, noverlap: int, chunk: int = 128):
+    """Sum of the window PSDs of :func:`window_psds` over all whole windows of x, computed
+    *chunk* windows at a time (memory O(chunk·nperseg) whatever the record length).
+
+    Returns (frequency_hz, sum of PSDs, number of windows).
+    """
+    step = nperseg - noverlap
+    n_win = 1 + (x.size - nperseg) // step
+    x = np.asarray(x, dtype=np.float64)
+    x = x - x.mean()
+    total = None
+    f = None
+    for first in range(0, n_win, chunk):
+        last = min(n_win, first + chunk)
+        f, p = window_psds(x[first * step : (last - 1) * step + nperseg], fs, nperseg, noverlap)
+        s = p.sum(axis=0)
+        total = s if total is None else total + s
+    return f, total, n_win
+
+
 @dataclass(frozen=True)
 class Peak:
     """A spectral peak: frequency [Hz] (or None in the order domain), level (0-peak
@@ -631,9 +651,9 @@ def order_track(
     total = None
     n_blocks = 0
     for y in pieces:
-        order, p = window_psds(y, m, nperseg, noverlap)  # = welch's frames, averaged below
-        total = p.sum(axis=0) if total is None else total + p.sum(axis=0)
-        n_blocks += p.shape[0]
+        order, p_sum, k = _psd_sum(y, m, nperseg, noverlap)  # welch's frames, averaged below
+        total = p_sum if total is None else total + p_sum
+        n_blocks += k
     psd = total / n_blocks
     return OrderSpectrum(
         order=order,
@@ -919,24 +939,20 @@ def analyze_recording(
     noverlap = round(overlap * nperseg)
     step = nperseg - noverlap
     v_all = rec.speed_array_kmh()
-    spectra, vmean, vmin, vmax = [], [], [], []
-    f = None
-    for a, b in segs:
-        f, s = window_psds(x[a:b], fs, nperseg, noverlap)
-        spectra.append(s)
-        if v_all is not None:
-            starts = np.arange(s.shape[0]) * step
-            m, lo, hi = _window_speed_stats(v_all[a:b], starts, nperseg)
-            vmean.append(m)
-            vmin.append(lo)
-            vmax.append(hi)
-    sxx = np.concatenate(spectra, axis=0) if len(spectra) > 1 else spectra[0]
-    n_win = sxx.shape[0]
+    # windows: global numbering across segments; (segment, first sample of the window)
+    n_per_seg = [1 + (b - a - nperseg) // step for a, b in segs]
+    win_seg = np.repeat(np.arange(len(segs)), n_per_seg)
+    win_start = np.concatenate(
+        [a + np.arange(k) * step for (a, _), k in zip(segs, n_per_seg, strict=True)]
+    )
+    n_win = int(win_start.size)
+    vmean = vmin = vmax = None
+    if v_all is not None:
+        vmean, vmin, vmax = _window_speed_stats(v_all, win_start, nperseg)
     sel = (0, n_win)
     speed_mean = None
     constant = False
     if v_all is not None:
-        vmean, vmin, vmax = (np.concatenate(q) for q in (vmean, vmin, vmax))
         sel = _longest_stretch(vmin, vmax, speed_tolerance)
         if sel[1] > sel[0]:
             constant = True
@@ -957,7 +973,14 @@ def analyze_recording(
         if require_orders:
             raise InvalidRecording(msg, field="speed_kmh")
         warnings.append(msg)
-    psd = sxx[sel[0] : sel[1]].mean(axis=0)
+    total = 0.0
+    for g in range(len(segs)):
+        idx = np.flatnonzero(win_seg[sel[0] : sel[1]] == g) + sel[0]
+        if idx.size:
+            lo, hi = int(win_start[idx[0]]), int(win_start[idx[-1]]) + nperseg
+            f, p_sum, _ = _psd_sum(x[lo:hi], fs, nperseg, noverlap)
+            total = total + p_sum
+    psd = total / (sel[1] - sel[0])
     df = float(f[1] - f[0])
     amp = psd_to_amplitude(psd, df, nperseg)
     circ = None
@@ -995,11 +1018,8 @@ def analyze_recording(
         "rotation_frequency_hz": f_rot,
     }
     if v_all is not None and sel[1] > sel[0]:
-        # window start times of the stretch (windows are numbered across segments)
-        starts_t = np.concatenate([t[a + np.arange(s.shape[0]) * step]
-                                   for (a, _), s in zip(segs, spectra, strict=True)])  # fmt: skip
-        info["stretch_start_s"] = float(starts_t[sel[0]])
-        info["stretch_end_s"] = float(starts_t[sel[1] - 1] + nperseg / fs)
+        info["stretch_start_s"] = float(t[win_start[sel[0]]])
+        info["stretch_end_s"] = float(t[win_start[sel[1] - 1]] + nperseg / fs)
 
     # order tracking
     osp = None

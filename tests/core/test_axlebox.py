@@ -482,3 +482,12 @@ def test_compiled_angle_resampling_equals_the_numpy_formulation():
         axlebox.angle_resample(x, theta, m, n_out + 10)
     with pytest.raises(InvalidParameter):
         axlebox.angle_resample(x, theta[::-1].copy(), m, 10)
+
+
+def test_chunked_psd_sum_equals_all_windows_at_once():
+    x = 3.0 + np.random.default_rng(17).standard_normal(10_000)
+    f, p = axlebox.window_psds(x, 1000.0, 400, 200)
+    f2, total, n = axlebox._psd_sum(x, 1000.0, 400, 200, chunk=7)
+    np.testing.assert_array_equal(f, f2)
+    assert n == p.shape[0] == 49
+    np.testing.assert_allclose(total, p.sum(axis=0), rtol=1e-10, atol=1e-13 * total.max())
