@@ -356,6 +356,7 @@ def load_demo(
     *,
     seed: int = DEFAULT_SEED,
     profile_format: str = "dat",
+    recording_format: str = "parquet",
     with_recordings: bool = True,
     wheels: Collection[str] | None = None,
     progress: Callable[[str], None] | None = None,
@@ -377,6 +378,9 @@ def load_demo(
         Seed of the fleet model.
     profile_format : {"dat", "csv"}
         Upload format of the profiles (the device export by default).
+    recording_format : {"parquet", "csv"}
+        Upload format of the recordings (Parquet by default: 5–10× faster to write and read
+        than 20 000 CSV rows, and lossless as well).
     with_recordings : bool
         Also load the axle-box recordings.
     wheels : collection of str, optional
@@ -417,13 +421,17 @@ def load_demo(
             )
             with session_factory() as session:
                 result = ingest_profile(
-                    session, settings, data=data, meta=meta, filename=f"{spec.index}-{j}.dat"
+                    session,
+                    settings,
+                    data=data,
+                    meta=meta,
+                    filename=f"{spec.index}-{j}.{profile_format}",
                 )
             counts["profiles" if result.created else "unchanged"] += 1
         if with_recordings:
             for j, mileage in recordings.get(spec.index, []):
                 t, a = axlebox_samples(model, spec, j)
-                data = recording_bytes(t, a, "csv", recording_metadata(model, spec, j))
+                data = recording_bytes(t, a, recording_format, recording_metadata(model, spec, j))
                 meta = UploadMeta(
                     trainset=spec.trainset,
                     car=spec.car,
@@ -436,7 +444,11 @@ def load_demo(
                 )
                 with session_factory() as session:
                     result = ingest_recording(
-                        session, settings, data=data, meta=meta, filename=f"{spec.index}-{j}.csv"
+                        session,
+                        settings,
+                        data=data,
+                        meta=meta,
+                        filename=f"{spec.index}-{j}.{recording_format}",
                     )
                 counts["recordings" if result.created else "unchanged"] += 1
         if progress is not None:

@@ -154,7 +154,7 @@ def test_moving_rms_equals_a_direct_computation(client, loaded, settings):
     hop = round(r["analysis"]["moving_rms"]["hop_s"] * fs)
     d = a_g - a_g.mean()
     direct = [np.sqrt(np.mean(d[s : s + n_win] ** 2)) for s in range(0, d.size - n_win + 1, hop)]
-    # the CSV round trip keeps 17 digits: agreement to 1e-9 relative
+    # the upload (Parquet, float64) is lossless: agreement to 1e-9 relative
     np.testing.assert_allclose(y, direct, rtol=1e-9)
     np.testing.assert_allclose(t, np.arange(len(direct)) * hop / fs + 1.0, atol=1e-9)
     assert y.mean() == pytest.approx(r["analysis"]["moving_rms"]["mean"], rel=1e-9)
