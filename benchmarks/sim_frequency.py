@@ -91,6 +91,9 @@ def main() -> None:
         f"{p['frequency_hz']:.0f} Hz {p['magnitude_kn_per_mm']:.0f} kN/mm" for p in frf.peaks()
     ))  # fmt: skip
 
+    mwall, mcpu, _ = best(lambda: contact_force_frf(sc, f, speed_kmh=300.0), args.repeats)
+    print(f"  with the 300 km/h moving-load correction: wall {mwall:.3f} s   cpu {mcpu:.3f} s")
+
     t0 = time.perf_counter()
     k, *_ = dense_system(sc)
     build = time.perf_counter() - t0
