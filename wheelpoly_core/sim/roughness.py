@@ -100,11 +100,39 @@ def from_samples(values, angles=None, *, unit: str = "um", n_points: int = N_POI
     return np.interp(_angles(n_points), ang, v, period=2 * np.pi)
 
 
-def from_profile(profile, *, n_points: int = N_POINTS) -> np.ndarray:
-    """Radius deviation [m] on the engine grid from a
-    :class:`~wheelpoly_core.profiles.RoughnessProfile` (``position_mm`` along the
-    circumference, ``radius_deviation_um``); the circumference is the profile's
-    ``circumference_mm`` (or n·spacing).  Any object with those attributes works."""
+def from_profile(profile, *, track: int = 0, orders=None, n_points: int = N_POINTS) -> np.ndarray:
+    """Radius deviation [m] on the engine grid from a measured or analysed profile.
+
+    Parameters
+    ----------
+    profile : RoughnessProfile or ProfileAnalysis
+        - :class:`~wheelpoly_core.profiles.RoughnessProfile` (``position_mm`` along the
+          circumference, ``radius_deviation_um``, ``circumference_mm``): resampled as is.
+        - :class:`~wheelpoly_core.analysis.ProfileAnalysis`: the closure-corrected,
+          mean-removed profile of ``tracks[track]`` (``profile_um`` over uniform angles), or,
+          with ``orders`` (an iterable of orders or a ``(low, high)`` band), the sum of those
+          orders of its order spectrum, r = Σ A_N cos(Nθ + φ_N).
+    """
+    tracks = getattr(profile, "tracks", None)
+    if tracks is not None:  # ProfileAnalysis
+        if not 0 <= track < len(tracks):
+            raise InvalidParameter(f"profile has {len(tracks)} track(s)", field="track")
+        t = tracks[track]
+        if orders is None:
+            return from_samples(np.asarray(t.profile_um, dtype=float), unit="um", n_points=n_points)
+        spec = t.orders
+        if isinstance(orders, tuple) and len(orders) == 2:
+            wanted = set(range(int(orders[0]), int(orders[1]) + 1))
+        else:
+            wanted = {int(o) for o in orders}
+        th = _angles(n_points)
+        out = np.zeros(n_points)
+        for n, amp, ph in zip(spec.order, spec.amplitude_um, spec.phase_rad, strict=True):
+            if int(n) in wanted:
+                out += 1e-6 * amp * np.cos(int(n) * th + ph)
+        return out
+    if orders is not None:
+        raise InvalidParameter("orders need an analysed profile", field="orders")
     pos = np.asarray(profile.position_mm, dtype=float)
     dev = np.asarray(profile.radius_deviation_um, dtype=float)
     circ = getattr(profile, "circumference_mm", None)

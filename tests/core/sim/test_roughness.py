@@ -54,3 +54,25 @@ def test_wheel_mapping_and_errors():
         harmonic(0, 1e-6)
     with pytest.raises(InvalidProfile, match="radius_deviation"):
         from_samples([1.0, np.nan, 2.0, 3.0])
+
+
+def test_from_analysed_profile():
+    # A synthetic 720-point profile (orders 5 and 12) through the profile analysis: the
+    # analysed profile and its order-band reconstruction reproduce it (abs 0.2 µm).
+    analysis = pytest.importorskip("wheelpoly_core.analysis")
+    profiles = pytest.importorskip("wheelpoly_core.profiles")
+    n = 2700
+    x = np.arange(n) * 1.0
+    th = 2 * np.pi * x / n
+    dev = 20 * np.cos(5 * th + 0.3) + 5 * np.cos(12 * th - 1.0)
+    prof = profiles.RoughnessProfile(
+        position_mm=x, radius_deviation_um=dev, spacing_mm=1.0, metadata={}
+    )
+    res = analysis.analyze_profile(prof, radius_m=n / (2000 * np.pi))
+    grid = 2 * np.pi * np.arange(3600) / 3600
+    expect = 1e-6 * (20 * np.cos(5 * grid + 0.3) + 5 * np.cos(12 * grid - 1.0))
+    np.testing.assert_allclose(from_profile(res), expect, atol=0.2e-6)
+    np.testing.assert_allclose(from_profile(res, orders=(2, 40)), expect, atol=0.2e-6)
+    np.testing.assert_allclose(
+        from_profile(res, orders=[5]), expect - 5e-6 * np.cos(12 * grid - 1.0), atol=0.2e-6
+    )
