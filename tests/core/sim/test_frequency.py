@@ -249,3 +249,41 @@ def test_smeared_rail_receptance_vs_winkler_and_quadrature():
             assert abs(got[i, j] - ref) < 1e-4 * abs(got[i, 0])
     # motion breaks reciprocity of the transfer: ahead and behind differ
     assert abs(got[0, 1] - got[0, 2]) > 0.1 * abs(got[0, 1])
+
+
+def test_contact_force_frf_equals_dense_coupled_solve():
+    # End to end: vehicle matrices + two copies of the engine's dense track matrices (one per
+    # bogie, as the frequency model assumes) + 8 linearised Hertz springs, solved directly at
+    # the frequency model's contact stations (n_average = 1).  Must agree to round-off.
+    from wheelpoly_core.sim.contact import hertz_constant, hertz_stiffness
+    from wheelpoly_core.sim.vehicle import vehicle_matrices
+
+    sc = Scenario()
+    f = np.array([30.0, 420.0, 1250.0])
+    got = fr.contact_force_frf(sc, f, n_average=1)
+    sec = fr._section(sc.track, None)
+    _, pts = fr._bay_points(sec, [0.0, sc.vehicle.bogie_wheelbase], 1)
+    tm = track_matrices(sec)
+    vm = vehicle_matrices(sc.vehicle, sc.wheelset)
+    kh = hertz_stiffness(vm.static_wheel_loads[0], hertz_constant(0.43, sc.contact))
+    nt, nv = tm.size, vm.size
+    n = 2 * nt + nv
+    e = np.zeros((8, n))
+    for j in range(8):
+        bogie, ws, side = j // 4, (j // 2) % 2, j % 2
+        e[j, bogie * nt : (bogie + 1) * nt] = -tm.contact_row(pts[0, ws], side)
+        e[j, 2 * nt :] = vm.B_contact[j]
+    k = np.zeros((n, n))
+    c = np.zeros((n, n))
+    m = np.concatenate([np.ones(2 * nt), vm.mass])
+    for b in range(2):
+        sl = slice(b * nt, (b + 1) * nt)
+        k[sl, sl], c[sl, sl] = tm.K, tm.C
+    k[2 * nt :, 2 * nt :], c[2 * nt :, 2 * nt :] = vm.K, vm.C
+    k += kh * e.T @ e
+    r = got.roughness.real
+    for i, fi in enumerate(f):
+        w = 2 * np.pi * fi
+        y = np.linalg.solve(k - w**2 * np.diag(m) + 1j * w * c, -kh * e.T @ r)
+        p = kh * (e @ y + r)
+        np.testing.assert_allclose(got.H[i], p, rtol=1e-6, atol=1e-9 * np.abs(p).max())
