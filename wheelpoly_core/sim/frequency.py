@@ -11,7 +11,10 @@ force [m/N].
 **Wheel** (8 contact points, index j = 2·(wheelset−1) + side): with the vehicle's linear
 equations ``M x'' + C x' + K x = −B_cᵀ P``,
 
-    α_W(ω) = B_c (K − ω² M + iω C)⁻¹ B_cᵀ              (contact displacement per −P).
+    α_W(ω) = B_c (K − ω² M + iω C)⁻¹ B_cᵀ              (contact displacement per −P),
+
+evaluated in :func:`contact_force_frf` by complex modes of the vehicle standing on its
+contact springs (one eigen-decomposition instead of a solve per frequency).
 
 **Contact**: α_C = 1/k_H with the linearised Hertz stiffness
 k_H = (3/2) C_H^{2/3} P₀^{1/3} at the static wheel load P₀ (weight/8).
@@ -31,8 +34,9 @@ S = 2 Σ_n φ_n(x_s) φ_n(x_t) / (ω_n² − ω² + iω c_n) within a segment) a
 part (slab at rest, S = 0).  The rail receptance between contact a on rail p and b on rail q
 is (α_sym + α_anti)/2 for p = q and (α_sym − α_anti)/2 otherwise.
 
-The rail section of the frequency model is shorter than the time-domain rail (default 40 m,
-the bogie centred; the convergence test compares it with 80 m).  Point and transfer
+The rail section of the frequency model is shorter than the time-domain rail (default
+32.5 m = 5 slab segments, the bogie on the middle segment with its pads placed symmetrically
+on it; the convergence test compares it with 58.5 m).  Point and transfer
 receptances are averaged (complex mean) over ``n_average`` contact positions evenly spread
 over one sleeper bay; the two bogies are coupled through the vehicle only (the rail transfer
 over the bogie-centre distance, 15 m, is neglected).
@@ -373,7 +377,7 @@ def track_receptance(
     transfer_distance_m : float, optional
         Distance of the transfer point [m] (default: the bogie wheelbase, 2.5 m).
     rail_length : float, optional
-        Rail section of the frequency model [m] (default 40 m; the bogie is centred).
+        Rail section of the frequency model [m] (default 32.5 m, 5 slab segments).
     n_average : int
         Contact positions over one bay for the averages (default 8, tested converged).
 
@@ -584,7 +588,7 @@ def contact_force_frf(
         Complex roughness pattern per wheel; default: equal, in-phase roughness on all four
         wheels of the leading bogie (wheelsets 1 and 2, both sides), none on bogie 2.
     rail_length : float, optional
-        Rail section of the frequency model [m] (default 40 m).
+        Rail section of the frequency model [m] (default 32.5 m, 5 slab segments).
     n_average : int
         Contact positions over one sleeper bay for the averaged rail receptance (default 8).
     speed_kmh : float, optional
@@ -603,7 +607,7 @@ def contact_force_frf(
     Notes
     -----
     (α_W + α_C I + α_R) P = r  with α_C = 1/k_H, k_H = (3/2) C_H^{2/3} P₀^{1/3}.  Cost: one
-    N_pads × N_pads complex solve per frequency (≈ 64 pads for 40 m), vectorised.
+    N_pads × N_pads complex solve per frequency (51 pads for 32.5 m), vectorised.
     """
     sc = Scenario() if scenario is None else scenario
     f = _freqs(frequencies_hz)
