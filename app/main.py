@@ -23,6 +23,7 @@ from app.core.errors import install_handlers
 from app.core.middleware import BodySizeLimit, Metrics, MetricsMiddleware
 from app.db.migrate import upgrade
 from app.db.session import make_engine, make_sessionmaker
+from app.services.health_cache import HealthCache
 
 log = logging.getLogger("wheelpoly")
 
@@ -72,7 +73,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.engine = make_engine(url)
     app.state.sessionmaker = make_sessionmaker(app.state.engine)
     app.state.key_cache = KeyCache()
-    app.state.fleet_cache = {}
+    app.state.health_cache = HealthCache(app.state.sessionmaker, settings.health_cache_s)
     app.state.metrics = Metrics()
 
     install_handlers(app)

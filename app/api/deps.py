@@ -11,7 +11,7 @@ clears the cache at once; a key revoked from another process is refused after at
 from __future__ import annotations
 
 import time
-from collections.abc import Iterator
+from collections.abc import AsyncIterator
 from dataclasses import dataclass
 from typing import Annotated
 
@@ -32,9 +32,19 @@ api_key_header = APIKeyHeader(name="X-API-Key", auto_error=False, description="A
 bearer = HTTPBearer(auto_error=False, description="API key as a bearer token")
 
 
-def get_session(request: Request) -> Iterator[Session]:
-    with request.app.state.sessionmaker() as session:
+async def get_session(request: Request) -> AsyncIterator[Session]:
+    """One session per request.
+
+    An *async* generator on purpose: creating a session does not connect, and closing it
+    (returning the connection to the pool) runs on the event loop — a sync generator would
+    need a thread-pool slot for the clean-up, and under load every slot can end up waiting
+    for a pooled connection that only such a clean-up would release (a deadlock).
+    """
+    session = request.app.state.sessionmaker()
+    try:
         yield session
+    finally:
+        session.close()
 
 
 def get_settings_dep(request: Request) -> Settings:

@@ -50,14 +50,21 @@ def serve(
     data_dir: Annotated[
         Path | None, typer.Option(help="Data directory (default WHEELPOLY_DATA_DIR).")
     ] = None,
+    workers: Annotated[
+        int, typer.Option(help="Worker processes (CPU-bound uploads scale with them).")
+    ] = 1,
 ) -> None:
     """Serve the HTTP API (and the dashboard at /dashboard)."""
+    import os
+
     import uvicorn
 
     from app.main import create_app
 
     if not (0 < port < 65536):
         fail(f"--port {port}: not a TCP port")
+    if not (1 <= workers <= 64):
+        fail(f"--workers {workers}: give 1 to 64")
     if demo:
         base = _settings(data_dir)
         base.data_dir.mkdir(parents=True, exist_ok=True)
@@ -85,7 +92,15 @@ def serve(
         print(f"demo fleet loaded: {counts}", file=sys.stderr, flush=True)
         shown = "127.0.0.1" if host in ("0.0.0.0", "::") else host
         print(f"dashboard: http://{shown}:{port}/dashboard?key={keys['reader']}", flush=True)
-    uvicorn.run(app, host=host, port=port, log_level="info")
+    if workers == 1:
+        uvicorn.run(app, host=host, port=port, log_level="info")
+        return
+    # several processes: each builds its app from the environment (same settings)
+    app.state.engine.dispose()
+    os.environ["WHEELPOLY_DATA_DIR"] = str(settings.data_dir)
+    os.environ["WHEELPOLY_DATABASE_URL"] = settings.effective_database_url
+    uvicorn.run("app.main:create_app", factory=True, host=host, port=port, workers=workers,
+                log_level="info")  # fmt: skip
 
 
 @db_app.command("upgrade")

@@ -41,6 +41,13 @@ class Settings(BaseSettings):
         "`allow_insecure_auth` is also set.",
     )
     allow_insecure_auth: bool = Field(False, description="Confirms `auth_mode=disabled`.")
+    health_cache_s: float = Field(
+        0.5,
+        ge=0,
+        le=60,
+        description="Longest age of the in-memory health snapshot [s] "
+        "(writes by this process refresh it at once; other processes' after at most this).",
+    )
     migrate_on_startup: bool = Field(True, description="Run `alembic upgrade head` at start-up.")
 
     # operator limits (health status)

@@ -23,11 +23,14 @@ def make_engine(url: str, **kwargs) -> Engine:
         if u.database in (None, "", ":memory:"):
             raise ValueError("in-memory SQLite is per connection: use a file")
         kwargs.setdefault("connect_args", {}).update(timeout=30, check_same_thread=False)
+        # one connection per worker thread (40 in the pool): SQLite connections are cheap
+        kwargs.setdefault("pool_size", 40)
+        kwargs.setdefault("max_overflow", 20)
         engine = create_engine(url, **kwargs)
         _sqlite_events(engine)
         return engine
     kwargs.setdefault("pool_pre_ping", True)
-    kwargs.setdefault("pool_size", 10)
+    kwargs.setdefault("pool_size", 20)
     kwargs.setdefault("max_overflow", 20)
     return create_engine(url, **kwargs)
 
