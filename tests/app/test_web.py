@@ -110,7 +110,7 @@ def live_server(app, settings):
 
 @pytest.mark.browser
 @pytest.mark.slow
-def test_dashboard_in_headless_chromium(live_server, tmp_path):
+def test_dashboard_in_headless_chromium(live_server, app, settings, tmp_path):
     if not Path(CHROMIUM).exists() or shutil.which(CHROMIUM) is None:
         pytest.skip(f"{CHROMIUM} is absent: install Debian's chromium (scripts/test does)")
     from playwright.sync_api import sync_playwright
@@ -143,6 +143,7 @@ def test_dashboard_in_headless_chromium(live_server, tmp_path):
                 )
             )
             assert set(statuses) == set(wheels)
+            assert page.locator("#summary .badge").count() >= 1
             # the 60 mm flat fails EN 15313 (or the operator limits): alarm, drawn red
             assert statuses["CR400-0101/6/4/R"] == "alarm"
             bg = page.locator('tr[data-key="CR400-0101/6/4/R"]').evaluate(
@@ -151,6 +152,20 @@ def test_dashboard_in_headless_chromium(live_server, tmp_path):
             assert bg == "rgb(255, 235, 238)"  # --alarm-bg
             badge = page.locator('tr[data-key="CR400-0101/6/4/R"] .badge')
             assert badge.evaluate("b => getComputedStyle(b).backgroundColor") == "rgb(198, 40, 40)"
+            # polling: an unchanged fleet is answered 304, a new wheel appears by itself
+            page.wait_for_function(
+                "document.getElementById('refresh-state').textContent.includes('(304)')",
+                timeout=20_000,
+            )
+            from app import demo
+
+            demo.load_demo(app.state.sessionmaker, settings, wheels=["CR400-0101/7/3/R"])
+            page.wait_for_selector('tr[data-key="CR400-0101/7/3/R"]', timeout=20_000)
+            assert rows.count() == len(wheels) + 1
+            statuses["CR400-0101/7/3/R"] = page.get_attribute(
+                'tr[data-key="CR400-0101/7/3/R"]', "data-status"
+            )
+            assert statuses["CR400-0101/7/3/R"] == "alarm"  # a 32 dB order-19 polygon
             # filtering by status asks the API again and shows only the alarms
             page.select_option("#filter-status", "alarm")
             page.wait_for_function(
