@@ -124,23 +124,39 @@ def _parse_csv(raw: bytes):
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
         raise InvalidRecording(f"not UTF-8 text ({exc.reason})", field="file") from None
-    lines = text.splitlines()
     meta: dict = {}
     n_meta = 0
-    for ln in lines:
-        s = ln.strip()
-        if not s.startswith("#"):
-            if s:
+    has_header = False
+    for ln in io.StringIO(text):
+        st = ln.strip()
+        if not st.startswith("#"):
+            if st:
+                has_header = True
                 break
             n_meta += 1
             continue
         n_meta += 1
-        body = s.lstrip("#").strip()
+        body = st.lstrip("#").strip()
         if ":" in body:
             k, v = body.split(":", 1)
             meta[k.strip()] = _meta_value(k.strip(), v)
-    if n_meta >= len(lines):
+    if not has_header:
         raise InvalidRecording("no header line with column names", field="file")
+    header_line = n_meta + 1
+    try:  # fast path: every cell a number or blank
+        df = pd.read_csv(
+            io.StringIO(text), skiprows=n_meta, dtype=np.float64, skipinitialspace=True,
+            na_values=[""], engine="c",
+        )  # fmt: skip
+        return (
+            {str(c).strip(): df[c].to_numpy(dtype=np.float64, copy=True) for c in df.columns},
+            meta,
+            lambda i: header_line + 1 + int(i),
+        )
+    except (ValueError, TypeError):
+        pass  # locate the offending cell below
+    except pd.errors.EmptyDataError:
+        raise InvalidRecording("no header line with column names", field="file") from None
     try:
         df = pd.read_csv(
             io.StringIO(text), skiprows=n_meta, dtype=str, keep_default_na=False,
@@ -148,9 +164,6 @@ def _parse_csv(raw: bytes):
         )  # fmt: skip
     except pd.errors.ParserError as exc:
         raise InvalidRecording(f"malformed CSV: {exc}", field="file") from None
-    except pd.errors.EmptyDataError:
-        raise InvalidRecording("no header line with column names", field="file") from None
-    header_line = n_meta + 1
     df.columns = [str(c).strip() for c in df.columns]
     cols = {}
     for c in df.columns:
@@ -341,16 +354,23 @@ def _columns(rec: AxleboxRecording):
 
 def write_axlebox_csv(rec: AxleboxRecording) -> bytes:
     """Write *rec* as wheelpoly CSV (metadata lines, ``time_s``, acceleration in the
-    recording's unit, ``speed_kmh`` when it is a channel), 17 significant digits so that
-    :func:`read_axlebox` reads back the same float64 values."""
+    recording's unit, ``speed_kmh`` when it is a channel), each float as its shortest
+    round-trip text so that :func:`read_axlebox` reads back the same float64 values."""
     cols, meta = _columns(rec)
     buf = io.StringIO()
     for k, val in meta.items():
         sval = json.dumps(val) if isinstance(val, dict | list) else str(val)
         buf.write(f"# {k}: {sval}\n".replace("\r", " "))
+    import pyarrow as pa
+    import pyarrow.csv as pacsv
+
     buf.write(",".join(cols) + "\n")
-    np.savetxt(buf, np.column_stack(list(cols.values())), fmt="%.17g", delimiter=",")
-    return buf.getvalue().encode()
+    head = buf.getvalue().encode()
+    # Arrow writes each float64 as its shortest round-trip text (lossless), in C++
+    table = pa.table({k: np.asarray(v, dtype=np.float64) for k, v in cols.items()})
+    body = io.BytesIO()
+    pacsv.write_csv(table, body, pacsv.WriteOptions(include_header=False, quoting_style="none"))
+    return head + body.getvalue()
 
 
 def write_axlebox_parquet(rec: AxleboxRecording) -> bytes:
