@@ -242,3 +242,27 @@ def test_unknown_format_parameter():
     with pytest.raises(InvalidParameter) as exc:
         read_axlebox(b"", fmt="xlsx")
     assert exc.value.field == "fmt"
+
+
+def test_arbitrary_bytes_give_invalid_input_or_a_recording():
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+
+    from wheelpoly_core.errors import InvalidInput
+
+    header = b"time_s,accel_g,speed_kmh\n"
+    cell = st.sampled_from([b"0", b"1.5", b"-2e3", b"", b"nan", b"inf", b"x", b"1,2", b" "])
+    row = st.lists(cell, min_size=1, max_size=4).map(lambda cs: b",".join(cs))
+    body = st.lists(row, min_size=0, max_size=40).map(lambda rs: b"\n".join(rs))
+
+    @settings(max_examples=150, deadline=None)
+    @given(st.one_of(body.map(lambda b: header + b), st.binary(max_size=200)))
+    def check(data):
+        try:
+            rec = read_axlebox(data, sample_rate_hz=1000.0)
+        except InvalidInput as exc:
+            assert exc.problem  # a message, and nothing but InvalidInput escapes
+        else:
+            assert np.isfinite(rec.acceleration).all()
+
+    check()
