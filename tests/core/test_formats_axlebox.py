@@ -196,6 +196,11 @@ def test_sample_rate_contradicting_the_time_column():
     assert "contradicts" in e.problem
     e = err(csv_text(uniform_rows(fs=1000.0), meta=[("sample_rate_hz", "1020")]))
     assert e.field == "sample_rate_hz"
+    body = csv_text([(0.1 * i,) for i in range(64)], header="accel_g",
+                    meta=[("sample_rate_hz", "2000")])  # fmt: skip
+    e = err(body, sample_rate_hz=5000)
+    assert e.field == "sample_rate_hz" and "the file says 2000" in e.problem
+    assert read_axlebox(body, sample_rate_hz=2000).sample_rate_hz == 2000.0
 
 
 def test_irregular_sampling():

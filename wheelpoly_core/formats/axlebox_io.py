@@ -253,6 +253,12 @@ def _build(cols, meta, line_of, *, unit, sample_rate_hz, speed_kmh) -> AxleboxRe
     fs_meta = meta.get("sample_rate_hz")
     if fs_meta is not None and not isinstance(fs_meta, float):
         raise InvalidRecording(f"not a number: {fs_meta!r}", field="sample_rate_hz")
+    if sample_rate_hz is not None and fs_meta is not None:
+        if abs(float(sample_rate_hz) / fs_meta - 1.0) > 0.01:
+            raise InvalidRecording(
+                f"sample rate {float(sample_rate_hz):g} Hz given, the file says {fs_meta:g} Hz",
+                field="sample_rate_hz",
+            )
     fs = sample_rate_hz if sample_rate_hz is not None else fs_meta
     t = cols.get("time_s")
     if t is not None:
