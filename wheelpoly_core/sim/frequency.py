@@ -474,6 +474,13 @@ def _supported_wheel_receptance(vm, k_h: float, f: np.ndarray) -> np.ndarray:
     a[n:, :n] = -minv[:, None] * ks
     a[n:, n:] = -minv[:, None] * vm.C
     lam, vec = np.linalg.eig(a)
+    if np.linalg.cond(vec) > 1e8:  # (nearly) defective: fall back to a solve per frequency
+        out = np.empty((f.size, 8, 8), dtype=complex)
+        for i, fi in enumerate(f):
+            w = 2 * np.pi * fi
+            dyn = ks - w**2 * np.diag(vm.mass) + 1j * w * vm.C
+            out[i] = b @ np.linalg.solve(dyn, b.T)
+        return out
     left = np.linalg.solve(vec, np.vstack([np.zeros((n, 8)), minv[:, None] * b.T]))  # (2n, 8)
     right = b @ vec[:n]  # (8, 2n)
     res = right[:, :, None] * left[None, :, :]  # (8, 2n, 8)

@@ -287,3 +287,14 @@ def test_contact_force_frf_equals_dense_coupled_solve():
         y = np.linalg.solve(k - w**2 * np.diag(m) + 1j * w * c, -kh * e.T @ r)
         p = kh * (e @ y + r)
         np.testing.assert_allclose(got.H[i], p, rtol=1e-6, atol=1e-9 * np.abs(p).max())
+
+
+def test_complex_mode_wheel_path_and_its_fallback_agree_with_direct_solve(monkeypatch):
+    sc = Scenario()
+    f = np.array([3.0, 99.0, 640.0, 1800.0])
+    direct = fr.wheel_receptance(sc, f)
+    fast = fr.contact_force_frf(sc, f).wheel
+    np.testing.assert_allclose(fast, direct, rtol=1e-7, atol=1e-9 * np.abs(direct).max())
+    monkeypatch.setattr(fr.np.linalg, "cond", lambda _v: 1e12)  # force the fallback branch
+    slow = fr.contact_force_frf(sc, f).wheel
+    np.testing.assert_allclose(slow, direct, rtol=1e-7, atol=1e-9 * np.abs(direct).max())
