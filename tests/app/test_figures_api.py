@@ -219,3 +219,21 @@ def test_figures_need_a_reader_key(client, loaded):
         assert client.get(path).status_code == 401, path
         assert client.get(path, headers={"X-API-Key": "wp_not_a_key"}).status_code == 401, path
         assert client.get(path, headers=h).status_code == 200, path
+
+
+def test_growth_of_a_wheel_without_measurements(app, client, settings, auth):
+    from datetime import UTC, datetime
+
+    from app.services.wheels import add_reprofiling
+
+    with app.state.sessionmaker() as session:
+        add_reprofiling(
+            session,
+            settings,
+            "CR400-0101/2/1/L",
+            done_at=datetime(2026, 7, 20, tzinfo=UTC),
+            mileage_km=1000.0,
+        )
+    fig = fig_of(client, "/api/v1/wheels/CR400-0101.2.1.L/figures/growth", auth("reader"))
+    assert [t["name"] for t in fig["data"]] == []  # nothing to draw, but a valid figure
+    assert fig["layout"]["xaxis"]["title"]["text"] == "mileage since re-profiling [km]"

@@ -193,6 +193,16 @@ def test_dashboard_in_headless_chromium(live_server, app, settings, tmp_path):
             assert page.locator("#fig-spectrum canvas").count() >= 1
             assert page.locator("#reasons li").count() >= 1
             page.screenshot(path=str(tmp_path / "wheel.png"), full_page=True)
+            # a wrong key: the API's 401 brings the key form back, and a good key recovers
+            page.goto(f"{base}/dashboard?key=wp_wrong")
+            page.wait_for_selector("#key-box:not([hidden])", timeout=10_000)
+            assert "refused" in page.locator("#message").inner_text()
+            page.fill("#key-input", key)
+            page.click("#key-form button")
+            page.wait_for_selector("#fleet-table tbody tr", timeout=10_000)
         finally:
             browser.close()
-    assert problems == []
+    # the only console errors allowed are the two 401s of the wrong-key check
+    unexpected = [p for p in problems if "401" not in p]
+    assert unexpected == [], problems
+    assert len(problems) <= 2, problems
