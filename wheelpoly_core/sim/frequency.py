@@ -540,6 +540,7 @@ class ContactForceFRF:
         """JSON-ready summary of one wheel (default: leading wheelset, left)."""
         return {
             "wheel": wheel,
+            "wheel_label": f"{wheel // 2 + 1}{'LR'[wheel % 2]}",
             "wheelbase_m": self.wheelbase_m,
             "speed_kmh": self.speed_kmh,
             "static_wheel_load_kn": self.static_wheel_load / 1e3,

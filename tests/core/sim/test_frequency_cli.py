@@ -22,7 +22,7 @@ def test_frf_json_matches_the_library_and_honours_overrides():
     )  # fmt: skip
     assert res.exit_code == 0, res.output
     d = json.loads(res.stdout)
-    assert d["wheelbase_m"] == 3.0
+    assert d["wheelbase_m"] == 3.0 and d["wheel_label"] == "1L"
     sc = Scenario().with_overrides({"track.pad_stiffness": 40e6, "vehicle.bogie_wheelbase": 3.0})
     ref = contact_force_frf(sc, frequency_grid(1, 2000, 5))
     np.testing.assert_allclose(d["magnitude_kn_per_mm"], ref.magnitude_kn_per_mm(), rtol=1e-10)
