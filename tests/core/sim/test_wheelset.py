@@ -245,3 +245,12 @@ def test_json_like_sections_and_bad_input():
         WheelsetFE(discs=(Disc(3.0, 100, 1),))
     with pytest.raises(InvalidParameter, match="f_max_hz"):
         wheelset_modes(WheelsetFE(), f_max_hz=0)
+
+
+def test_to_dict_round_trip():
+    import json
+
+    p = WheelsetFE(wheel_mass_kg=380.0)
+    q = WheelsetFE(**json.loads(json.dumps(p.to_dict())))
+    assert q == p
+    assert wheelset_modes(q).frequencies_hz[0] == wheelset_modes(p).frequencies_hz[0]
