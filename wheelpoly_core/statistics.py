@@ -82,9 +82,44 @@ def fisher_ci(r: float, n: int, level: float = 0.95) -> tuple[float, float]:
     return math.tanh(z - half), math.tanh(z + half)
 
 
-def correlate(x: Sequence[float], y: Sequence[float], *, ci_level: float = 0.95) -> Correlation:
+def _pearson_axis(a, b, axis=-1):
+    a = a - a.mean(axis=axis, keepdims=True)
+    b = b - b.mean(axis=axis, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return (a * b).sum(axis=axis) / np.sqrt((a * a).sum(axis=axis) * (b * b).sum(axis=axis))
+
+
+def bootstrap_ci(
+    x, y, level: float = 0.95, *, n_resamples: int = 9999, random_state=None
+) -> tuple[float, float, str]:
+    """Bootstrap interval of Pearson r over resampled pairs (:func:`scipy.stats.bootstrap`,
+    paired, BCa; the percentile method where BCa is undefined, e.g. resamples with a constant
+    variable).  Returns (low, high, method name)."""
+    from scipy import stats
+
+    for method in ("BCa", "percentile"):
+        res = stats.bootstrap(
+            (np.asarray(x, float), np.asarray(y, float)), _pearson_axis, paired=True,
+            vectorized=True, confidence_level=level, n_resamples=n_resamples, method=method,
+            random_state=random_state,
+        )  # fmt: skip
+        lo, hi = float(res.confidence_interval.low), float(res.confidence_interval.high)
+        if math.isfinite(lo) and math.isfinite(hi):
+            return lo, hi, f"bootstrap_{method.lower()}"
+    raise InsufficientData(
+        f"{len(x)} pairs are too few for a bootstrap interval (resamples with a constant "
+        "variable leave r undefined); use the Fisher interval",
+        field="pairs",
+    )
+
+
+def correlate(
+    x: Sequence[float], y: Sequence[float], *, ci_level: float = 0.95,
+    ci_method: str = "fisher_z", n_resamples: int = 9999, random_state=None,
+) -> Correlation:  # fmt: skip
     """Correlate y with x: Pearson r, r², least-squares line y = slope·x + intercept,
-    two-sided p-value of r (t test, as scipy), Fisher-z interval, Spearman ρ and its p.
+    two-sided p-value of r (t test, as scipy), a confidence interval of r (Fisher z, or a
+    paired bootstrap with ``ci_method="bootstrap"``), Spearman ρ and its p.
 
     Parameters
     ----------
@@ -92,6 +127,9 @@ def correlate(x: Sequence[float], y: Sequence[float], *, ci_level: float = 0.95)
         Paired values (e.g. order level [dB] and peak RMS acceleration [g]).
     ci_level : float
         Confidence level of the interval, in (0, 1).
+    ci_method : {"fisher_z", "bootstrap"}
+        Interval of r: Fisher's z (module docstring) or :func:`bootstrap_ci` (*n_resamples*,
+        *random_state* for reproducibility); the method used is reported in ``method``.
 
     Raises
     ------
@@ -104,6 +142,11 @@ def correlate(x: Sequence[float], y: Sequence[float], *, ci_level: float = 0.95)
 
     if not (0 < ci_level < 1):
         raise InvalidParameter(f"must be in (0, 1), got {ci_level!r}", field="ci_level")
+    if ci_method not in ("fisher_z", "bootstrap"):
+        raise InvalidParameter(
+            f"unknown interval method {ci_method!r}; use 'fisher_z' or 'bootstrap'",
+            field="ci_method",
+        )
     xa = np.asarray(x, dtype=np.float64).ravel()
     ya = np.asarray(y, dtype=np.float64).ravel()
     if xa.size != ya.size:
@@ -122,7 +165,12 @@ def correlate(x: Sequence[float], y: Sequence[float], *, ci_level: float = 0.95)
     lr = stats.linregress(xa, ya)
     sr = stats.spearmanr(xa, ya)
     r = float(pr.statistic)
-    lo, hi = fisher_ci(r, n, ci_level)
+    if ci_method == "bootstrap":
+        lo, hi, method = bootstrap_ci(
+            xa, ya, ci_level, n_resamples=n_resamples, random_state=random_state
+        )
+    else:
+        (lo, hi), method = fisher_ci(r, n, ci_level), "fisher_z"
     return Correlation(
         n=n,
         pearson_r=r,
@@ -133,7 +181,7 @@ def correlate(x: Sequence[float], y: Sequence[float], *, ci_level: float = 0.95)
         ci_low=float(lo),
         ci_high=float(hi),
         ci_level=float(ci_level),
-        method="fisher_z",
+        method=method,
         spearman_rho=float(sr.statistic),
         spearman_p=float(sr.pvalue),
         slope_stderr=float(lr.stderr),

@@ -186,3 +186,28 @@ def test_pairing_refuses_a_profile_from_another_reprofiling_interval():
     # without mileage since re-profiling on one side, the total mileage is compared
     (pair,) = pair_by_mileage([{**base, "mileage_km": 52_000}], [old, new], tolerance_km=600)
     assert pair.profile["name"] == "new" and pair.delta_km == 500.0
+
+
+def test_bootstrap_interval_agrees_with_fisher_for_a_normal_sample():
+    rng = np.random.default_rng(21)
+    cov = [[1.0, 0.6], [0.6, 1.0]]
+    x, y = rng.multivariate_normal([0, 0], cov, size=80).T
+    fz = correlate(x, y)
+    bs = correlate(x, y, ci_method="bootstrap", random_state=1, n_resamples=4999)
+    assert bs.method == "bootstrap_bca"
+    assert bs.pearson_r == fz.pearson_r
+    # for bivariate normal data both intervals estimate the same thing: endpoints within 0.06
+    assert bs.ci_low == pytest.approx(fz.ci_low, abs=0.06)
+    assert bs.ci_high == pytest.approx(fz.ci_high, abs=0.06)
+    assert bs.ci_low < bs.pearson_r < bs.ci_high
+    # reproducible with a seed
+    again = correlate(x, y, ci_method="bootstrap", random_state=1, n_resamples=4999)
+    assert (again.ci_low, again.ci_high) == (bs.ci_low, bs.ci_high)
+    with pytest.raises(InvalidParameter) as exc:
+        correlate(x, y, ci_method="jackknife")
+    assert exc.value.field == "ci_method"
+
+
+def test_bootstrap_refuses_tiny_samples():
+    with pytest.raises(InsufficientData, match="too few for a bootstrap"):
+        correlate([1, 2, 3], [1, 3, 2], ci_method="bootstrap", random_state=0)
