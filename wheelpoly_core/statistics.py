@@ -95,14 +95,18 @@ def bootstrap_ci(
     """Bootstrap interval of Pearson r over resampled pairs (:func:`scipy.stats.bootstrap`,
     paired, BCa; the percentile method where BCa is undefined, e.g. resamples with a constant
     variable).  Returns (low, high, method name)."""
+    import warnings
+
     from scipy import stats
 
     for method in ("BCa", "percentile"):
-        res = stats.bootstrap(
-            (np.asarray(x, float), np.asarray(y, float)), _pearson_axis, paired=True,
-            vectorized=True, confidence_level=level, n_resamples=n_resamples, method=method,
-            random_state=random_state,
-        )  # fmt: skip
+        with warnings.catch_warnings():  # a degenerate BCa is handled below
+            warnings.simplefilter("ignore", stats.DegenerateDataWarning)
+            res = stats.bootstrap(
+                (np.asarray(x, float), np.asarray(y, float)), _pearson_axis, paired=True,
+                vectorized=True, confidence_level=level, n_resamples=n_resamples,
+                method=method, random_state=random_state,
+            )  # fmt: skip
         lo, hi = float(res.confidence_interval.low), float(res.confidence_interval.high)
         if math.isfinite(lo) and math.isfinite(hi):
             return lo, hi, f"bootstrap_{method.lower()}"
