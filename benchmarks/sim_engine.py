@@ -60,7 +60,7 @@ def main() -> None:
     print("time-domain engine benchmark (one core, no parallel kernels)")
     print(
         f"  configuration: rail {scenario.track.rail_length:g} m x 2, {tr.n_modes} modes/rail "
-        f"(highest bending {tr.rail.bending_frequencies_hz[-1]:.0f} Hz), {tr.pad_x.size} pads/rail,"
+        f"(highest bending {tr.rail.bending_frequencies_hz[-1]:.1f} Hz), {tr.pad_x.size} pads/rail,"
         f" {tr.slab.n_segments} slabs x {tr.slab.n_modes} modes, "
         f"{system.vehicle.n_wheelset_modes} bending modes/wheelset, {system.size} DOFs"
     )

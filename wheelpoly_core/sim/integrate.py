@@ -230,39 +230,50 @@ def _check_stability(system: CoupledSystem) -> None:
 
 def static_equilibrium(system: CoupledSystem, t: float = 0.0, u0: np.ndarray | None = None):
     """Static state u (N,) and contact forces P (8,) at time t (wheel positions and angles
-    of t): K u = f − Gᵀ P(G u + c), solved by Newton from the linearised contact."""
+    of t): K u = f − Gᵀ P(G u + c).
+
+    Newton's method on the 8 Hertz springs with one Cholesky factorisation of
+    A = K + Gᵀ k₀ G (k₀: contact stiffness at the nominal wheel load); the Newton matrix
+    A + Gᵀ D G, D = diag(k_t − k₀), is inverted by the push-through (Woodbury) identity
+    (A + GᵀDG)⁻¹ = A⁻¹ − A⁻¹Gᵀ (I + D G A⁻¹ Gᵀ)⁻¹ D G A⁻¹.
+    """
+    import scipy.linalg
+
     k = system.stiffness()
     g = system.contact_matrix(t)
     f, c = system.forcing(t)
     c_h = system.c_h
+    p0 = system.vehicle.static_wheel_loads
+    d0 = (p0 / c_h) ** (2 / 3)
+    k0 = 1.5 * c_h * np.sqrt(d0)
+    fac = scipy.linalg.cho_factor(k + g.T @ (k0[:, None] * g))
+    w = scipy.linalg.cho_solve(fac, g.T)  # A⁻¹ Gᵀ (N, 8)
+    s = g @ w
     if u0 is None:
-        p0 = system.vehicle.static_wheel_loads
-        d0 = (p0 / c_h) ** (2 / 3)
-        kh = 1.5 * c_h * np.sqrt(d0)
-        u = np.linalg.solve(k + g.T @ (kh[:, None] * g), f - g.T @ (p0 - kh * d0 + kh * c))
+        u = scipy.linalg.cho_solve(fac, f - g.T @ (p0 - k0 * d0 + k0 * c))
     else:
         u = u0.copy()
-    for _ in range(50):
+    eye = np.eye(8)
+    for _ in range(60):
         d = g @ u + c
         p = hertz_force(d, c_h)
         res = k @ u - f + g.T @ p
         kt = 1.5 * c_h * np.sqrt(np.maximum(d, 0.0))
-        jac = k + g.T @ (kt[:, None] * g)
-        du = np.linalg.solve(jac, -res)
+        dd = kt - k0
+        y = scipy.linalg.cho_solve(fac, -res)
+        du = y - w @ np.linalg.solve(eye + dd[:, None] * s, dd * (g @ y))
         step = 1.0
         norm0 = np.linalg.norm(res)
         for _ in range(30):
             un = u + step * du
-            dn = g @ un + c
-            rn = k @ un - f + g.T @ hertz_force(dn, c_h)
+            rn = k @ un - f + g.T @ hertz_force(g @ un + c, c_h)
             if np.linalg.norm(rn) <= norm0 or step < 1e-6:
                 break
             step *= 0.5
         u = un
         if np.max(np.abs(step * du)) < 1e-15 + 1e-12 * np.max(np.abs(u)):
             break
-    d = g @ u + c
-    return u, hertz_force(d, c_h)
+    return u, hertz_force(g @ u + c, c_h)
 
 
 def initial_state(system: CoupledSystem) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
