@@ -964,10 +964,16 @@ def analyze_recording(
                 )
         else:
             sel = (0, n_win)
-            warnings.append(
-                f"no window keeps its speed within ±{speed_tolerance * 50:g} %: frequency "
-                "peaks are not mapped to orders (see the order spectrum)"
-            )
+            if float(vmax.max()) < MIN_TRACKING_SPEED_KMH:
+                warnings.append(
+                    f"speed below {MIN_TRACKING_SPEED_KMH:g} km/h throughout (standstill): "
+                    "frequency peaks are not mapped to orders"
+                )
+            else:
+                warnings.append(
+                    f"no window keeps its speed within ±{speed_tolerance * 50:g} %: frequency "
+                    "peaks are not mapped to orders (see the order spectrum)"
+                )
     else:
         msg = "no speed: peaks are not mapped to wheel orders and no order spectrum is given"
         if require_orders:

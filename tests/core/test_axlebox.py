@@ -491,3 +491,14 @@ def test_chunked_psd_sum_equals_all_windows_at_once():
     np.testing.assert_array_equal(f, f2)
     assert n == p.shape[0] == 49
     np.testing.assert_allclose(total, p.sum(axis=0), rtol=1e-10, atol=1e-13 * total.max())
+
+
+def test_standstill_recording_says_so():
+    rec = AxleboxRecording(np.random.default_rng(18).standard_normal(20_000), FS, speed_kmh=0.0)
+    d = analyze_recording(rec, radius_m=R).to_dict()
+    assert d["order_spectrum"] is None
+    assert all(p["order"] is None for p in d["peaks"])
+    assert any("standstill" in w for w in d["warnings"])
+    with pytest.raises(InvalidRecording) as exc:
+        analyze_recording(rec, radius_m=R, require_orders=True)
+    assert exc.value.field == "speed_kmh"
