@@ -32,6 +32,10 @@ from functools import lru_cache
 
 import numpy as np
 
+#: Largest Shannon number 2·K·g/N (order K, gap g samples of N) of the masked baseline fit;
+#: at 2.8 a gap multiplies the noise by at most ~3 in the baseline across it.
+GAP_SHANNON = 2.8
+
 
 @dataclass(frozen=True)
 class Flat:
@@ -112,21 +116,51 @@ def _gram(n: int, order: int) -> np.ndarray:
 
 
 def _masked_fit(
-    r: np.ndarray, mask: np.ndarray, order: int, spec: np.ndarray | None = None
+    r: np.ndarray,
+    mask: np.ndarray,
+    order: int,
+    spec: np.ndarray | None = None,
+    penalty: np.ndarray | None = None,
+    design_order: int | None = None,
 ) -> np.ndarray:
-    """Least-squares Fourier series (orders 0..order) fitted to the samples outside *mask*.
+    """Fourier series (orders 0..order) fitted to the samples outside *mask*.
 
-    Normal equations G c = b with G = AᵀA − A_mᵀA_m (AᵀA is diagonal for the full circle)
-    and b = Aᵀr − A_mᵀr_m, so the cost is O(order²·|mask|) instead of a full lstsq.
+    Normal equations (AᵀA − A_mᵀA_m + diag(penalty)) c = Aᵀr − A_mᵀr_m (AᵀA is diagonal for
+    the full circle), so the cost is O(order²·|mask|) instead of a full lstsq.  ``penalty``
+    (one value per coefficient of ``design_order``, default none) is the σ²/P_k of a Gaussian
+    prior (see :func:`_prior_penalty`).  ``design_order`` (≥ order, default order) names the
+    cached design matrix whose first columns are used.
     """
     n = r.shape[0]
-    a = _design(n, order)
-    gram = _gram(n, order)
+    big = order if design_order is None else design_order
+    cols = np.r_[0 : order + 1, big + 1 : big + 1 + order]
+    a = _design(n, big)[:, cols]
     spec = (np.fft.rfft(r) if spec is None else spec)[: order + 1]
     atr = np.concatenate((spec.real, -spec.imag[1:]))
     am = a[mask]
-    coef = np.linalg.solve(gram - am.T @ am, atr - am.T @ r[mask])
+    g = -(am.T @ am)
+    diag = np.diag(_gram(n, order))
+    g[np.diag_indices_from(g)] += diag if penalty is None else diag + penalty[cols]
+    coef = np.linalg.solve(g, atr - am.T @ r[mask])
     return a @ coef
+
+
+def _prior_penalty(
+    spec: np.ndarray, n: int, order: int, sigma_um: float, dip_um: float
+) -> np.ndarray:
+    """σ²/P_k per coefficient: P_k = (a_k + b)²/2, a_k = 2|X_k|/N the full-circle amplitudes.
+
+    b = (2/N)·Σ|dips| bounds the amplitude any order can owe to the dips (the baseline under a
+    dip differs from the full-circle spectrum by at most that).
+
+    The baseline is the posterior mean of a Gaussian model whose coefficient variances are the
+    profile's own order spectrum (the flats inflate it, so it is a conservative prior) and
+    whose noise is the robust σ: orders that carry a polygon are fitted freely, orders at the
+    noise floor are held near zero, which bounds the error of the baseline across a wide gap.
+    """
+    amp = 2.0 * np.abs(spec[1 : order + 1]) / n
+    pen = max(sigma_um, 1e-3) ** 2 / np.maximum((amp + dip_um) ** 2 / 2.0, 1e-12)
+    return np.concatenate(([0.0], pen, pen))
 
 
 def _lowpass(spec: np.ndarray, n: int, order: int) -> np.ndarray:
@@ -149,17 +183,45 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return [((s + shift) % n, e - s) for s, e in zip(starts, ends, strict=True)]
 
 
+def _dip_mask(resid: np.ndarray, thr: float) -> np.ndarray | None:
+    """Samples to leave out of the baseline fit: the support of every candidate dip.
+
+    A candidate is a run below −thr/2 that reaches −thr.  Its support extends outwards to the
+    first sample at or above zero on each side (where a dip on the baseline ends), widened by
+    3 samples + 10 % of the support.  None when there is no candidate.
+    """
+    core = resid < -thr
+    if not core.any():
+        return None
+    n = resid.shape[0]
+    mask = np.zeros(n, dtype=bool)
+    for s, ln in _runs(resid < -0.5 * thr):
+        if not core[np.arange(s, s + ln) % n].any():
+            continue
+        cap = ln // 2 + 3
+        left = 0
+        while left < cap and resid[(s - left - 1) % n] < 0.0:
+            left += 1
+        right = 0
+        while right < cap and resid[(s + ln + right) % n] < 0.0:
+            right += 1
+        grow = 3 + (ln + left + right) // 10
+        left, right = min(left + grow, cap), min(right + grow, cap)
+        mask[np.arange(s - left, s + ln + right) % n] = True
+    return mask
+
+
 def detect_flats(
     r_um: np.ndarray,
     spacing_mm: float,
     *,
     radius_mm: float | None = None,
     start_mm: float = 0.0,
-    baseline_order: int = 20,
+    baseline_order: int = 40,
     min_depth_um: float = 50.0,
     k_sigma: float = 5.0,
     depth_fraction: float = 0.5,
-    iterations: int = 3,
+    iterations: int = 8,
 ) -> tuple[list[Flat], np.ndarray]:
     """Find flats in a periodic (closure-corrected, order-1-removed) profile.
 
@@ -186,28 +248,29 @@ def detect_flats(
     n = r.shape[0]
     order = int(min(baseline_order, n // 4))
     spec = np.fft.rfft(r)
-    base = _lowpass(spec, n, order)
-    resid = r - base
+    resid = r - _lowpass(spec, n, order)
     # robust noise scale of the first residual (MAD; the dips are too short to move it)
     med = np.median(resid)
     sigma = 1.4826 * float(np.median(np.abs(resid - med)))
     thr = max(min_depth_um, k_sigma * sigma)
     previous = None
     for _ in range(iterations):
-        core = resid < -thr
-        if not core.any():
+        mask = _dip_mask(resid, thr)
+        if mask is None:
             break
-        mask = np.zeros(n, dtype=bool)
-        for s, ln in _runs(resid < -0.5 * thr):
-            idx = np.arange(s, s + ln) % n
-            if core[idx].any():
-                grow = ln // 2 + 3
-                mask[np.arange(s - grow, s + ln + grow) % n] = True
+        # prior from the current residual: noise scale outside the dips, dip amplitude bound
+        out = resid[~mask]
+        s_out = 1.4826 * float(np.median(np.abs(out - np.median(out))))
+        dip = 2.0 / n * float(np.sum(np.abs(resid[mask])))
+        penalty = _prior_penalty(spec, n, order, s_out, dip)
         if previous is not None and np.array_equal(mask, previous):
             break  # converged
         previous = mask
-        base = _masked_fit(r, mask, order, spec)
-        resid = r - base
+        # a Fourier series of order K is determined across a gap of g samples only while the
+        # Shannon number 2Kg/N stays small: the longest gap sets the usable order
+        gap = max(ln for _, ln in _runs(mask))
+        k = int(min(order, max(1, GAP_SHANNON * n // (2 * gap))))
+        resid = r - _masked_fit(r, mask, k, spec, penalty, design_order=order)
     flats = []
     f = float(depth_fraction)
     shape = 1.0 - np.arccos(1.0 - 2.0 * f) / np.pi
