@@ -1,0 +1,1 @@
+"""Alembic migrations of the wheelpoly database (packaged so installed copies can migrate)."""
