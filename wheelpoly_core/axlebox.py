@@ -11,9 +11,12 @@ Conventions (stated once, used throughout):
 - The wheel's rotation frequency is f_rot = v / (2πR) [Hz] and the wheel order of a frequency
   is n = f / f_rot  (``analytics.md``, "Axle-box acceleration").
 
-Public functions: :func:`moving_rms`, :func:`averaged_spectrum`, :func:`order_track`,
-:func:`spectral_peaks`, :func:`detect_clipping`, :func:`estimate_circumference`,
-:func:`analyze_recording`.  Design notes: ``docs/decisions/axlebox.md``.
+Public functions: :func:`analyze_recording` (everything below, as the CLI/API report),
+:func:`moving_rms` and :func:`summarize_rms`, :func:`averaged_spectrum` (= scipy's welch) and
+:func:`window_psds`, :func:`psd_to_amplitude`, :func:`spectral_peaks`, :func:`order_track`
+with :func:`wheel_angle_revs`, :func:`angle_resample` and :func:`resample_at`,
+:func:`estimate_circumference`, :func:`detect_clipping`.  Design notes:
+``docs/decisions/axlebox.md``.
 """
 
 from __future__ import annotations
