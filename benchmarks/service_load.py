@@ -7,6 +7,8 @@ the p50/p99 latency:
 
 - ``GET /api/v1/fleet/health`` full body (200) and as dashboards poll it (If-None-Match → 304);
 - ``GET /api/v1/wheels/{key}/health`` over the 64 wheels;
+- the two health reads again at a fixed offered rate (open loop, ``--rate``, default the
+  500/s target), latency counted from when each request was due;
 - ``POST /api/v1/profiles`` (multipart device ``.dat``, new samples each time, analysed and
   stored on upload).
 
@@ -18,7 +20,7 @@ measures the same path without the application's work, for a ratio in the same r
 Usage::
 
     python benchmarks/service_load.py [--clients 64] [--requests 3000] [--seconds 20]
-                                      [--uploads 300] [--upload-clients 8]
+                                      [--uploads 300] [--upload-clients 8] [--rate 500]
 """
 
 from __future__ import annotations
@@ -149,8 +151,15 @@ class Connection:
             self.reader = self.writer = None
 
 
-async def run_load(name, base, make_request, *, clients, total, max_seconds) -> Result:
+async def run_load(
+    name, base, make_request, *, clients, total, max_seconds, rate: float | None = None
+) -> Result:
     """``clients`` workers share ``total`` requests; stop early after ``max_seconds``.
+
+    Closed loop by default (each client sends its next request when the last one is
+    answered). With ``rate`` [requests/s] it is open loop: request i is due at i/rate, the
+    first free client sends it, and its latency counts from when it was due (queueing
+    included, no coordinated omission).
 
     ``make_request(conn, i, rng)`` returns the status code; ``conn`` is a keep-alive
     :class:`Connection` or, for uploads (``make_request.httpx = True``), an httpx client.
@@ -173,6 +182,11 @@ async def run_load(name, base, make_request, *, clients, total, max_seconds) -> 
                 if time.perf_counter() > deadline:
                     return
                 t0 = time.perf_counter()
+                if rate is not None:
+                    due = t_start + i / rate
+                    if due > t0:
+                        await asyncio.sleep(due - t0)
+                    t0 = due
                 try:
                     code = await asyncio.wait_for(make_request(conn, i, rng), timeout=10.0)
                 except (httpx.HTTPError, OSError, asyncio.IncompleteReadError, TimeoutError) as exc:
@@ -185,6 +199,7 @@ async def run_load(name, base, make_request, *, clients, total, max_seconds) -> 
             if not use_httpx:
                 await conn.close()
 
+    t_start = time.perf_counter()
     async with httpx.AsyncClient(base_url=base, limits=limits, timeout=10.0) as http:
         t_start = time.perf_counter()
         await asyncio.gather(*(worker(w, http) for w in range(clients)))
@@ -228,6 +243,19 @@ async def scenarios(base: str, keys: dict, wheels: list[str], args) -> list[Resu
         await run_load("GET /api/v1/fleet/health (If-None-Match, 304)", base, fleet_304, **common)
     )
     results.append(await run_load("GET /api/v1/wheels/{key}/health", base, wheel, **common))
+    if args.rate:
+        for label, fn in (("wheels/{key}/health", wheel), ("fleet/health 304", fleet_304)):
+            results.append(
+                await run_load(
+                    f"open loop {args.rate:g}/s: {label}",
+                    base,
+                    fn,
+                    clients=args.clients,
+                    total=min(args.requests, int(args.rate * args.seconds)),
+                    max_seconds=args.seconds,
+                    rate=args.rate,
+                )
+            )
 
     bodies = upload_bodies(args.uploads)
 
@@ -259,6 +287,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seconds", type=float, default=20.0, help="cap per scenario")
     parser.add_argument("--uploads", type=int, default=300)
     parser.add_argument("--upload-clients", type=int, default=8)
+    parser.add_argument(
+        "--rate", type=float, default=500.0, help="open-loop read rate [1/s] (0: skip)"
+    )
     args = parser.parse_args(argv)
     sys.stdout.reconfigure(line_buffering=True)
 

@@ -198,6 +198,9 @@ def test_figures_cache_and_errors(client, loaded):
     )
     assert client.get("/api/v1/wheels/NOPE.1.1.L/figures/growth", headers=h).status_code == 404
     assert client.get(path + "?max_points=10", headers=h).status_code == 422
+    huge = "/api/v1/profiles/99999999999999999999999/figures/polar"
+    assert client.get(huge, headers=h).status_code == 422  # not a 500 from the driver
+    assert client.get("/api/v1/axlebox-recordings/0/figures/spectrum", headers=h).status_code == 422
     small = fig_of(client, path + "?max_points=500", h)
     assert arr(small["data"][0], "r").size <= 501
 

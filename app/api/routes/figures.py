@@ -22,25 +22,29 @@ from __future__ import annotations
 import hashlib
 from typing import Annotated
 
-from fastapi import APIRouter, Query, Request, Response
+from fastapi import APIRouter, Path, Query, Request, Response
 
 from app import plots
 from app.api.deps import Reader, SessionDep, SettingsDep, WheelDep
 from app.core.errors import Problem, field_error
 from app.db import repositories as repo
 from app.db.models import AxleboxRecording, Profile
+from app.schemas.common import PROBLEM_RESPONSES
 
 router = APIRouter(prefix="/api/v1", tags=["figures"], dependencies=[Reader])
 
 FIGURE_RESPONSES = {
+    **PROBLEM_RESPONSES,
     200: {
         "description": "A plotly figure (``data`` and ``layout``); arrays may be base64 "
         "typed arrays ``{dtype, bdata}`` as plotly ≥ 6 writes them.",
         "content": {"application/json": {"schema": {"type": "object"}}},
     },
     304: {"description": "Not modified (If-None-Match matched the ETag)"},
-    404: {"description": "No such resource", "content": {"application/problem+json": {}}},
 }
+#: Database ids: positive 64-bit integers (a larger number cannot name a row).
+ProfileId = Annotated[int, Path(ge=1, le=2**63 - 1, description="Profile id")]
+RecordingId = Annotated[int, Path(ge=1, le=2**63 - 1, description="Recording id")]
 MaxPoints = Annotated[
     int, Query(ge=100, le=100_000, description="Cap on the points per trace (decimation)")
 ]
@@ -97,7 +101,7 @@ def _title(p_or_r, what: str) -> str:
 
 @router.get("/profiles/{profile_id}/figures/order-spectrum", responses=FIGURE_RESPONSES)
 def order_spectrum_figure(
-    profile_id: int, request: Request, session: SessionDep, settings: SettingsDep
+    profile_id: ProfileId, request: Request, session: SessionDep, settings: SettingsDep
 ) -> Response:
     """Order spectrum (levels in dB re 1 µm) of a stored profile, with the operator limits."""
     p = _profile(session, profile_id)
@@ -130,7 +134,7 @@ def order_spectrum_figure(
 
 
 @router.get("/profiles/{profile_id}/figures/third-octave", responses=FIGURE_RESPONSES)
-def third_octave_figure(profile_id: int, request: Request, session: SessionDep) -> Response:
+def third_octave_figure(profile_id: ProfileId, request: Request, session: SessionDep) -> Response:
     """One-third-octave wavelength spectrum with the ISO 3095 limit curve."""
     from wheelpoly_core.standards import iso3095
 
@@ -153,7 +157,7 @@ def third_octave_figure(profile_id: int, request: Request, session: SessionDep) 
 
 @router.get("/profiles/{profile_id}/figures/polar", responses=FIGURE_RESPONSES)
 def polar_figure(
-    profile_id: int,
+    profile_id: ProfileId,
     request: Request,
     session: SessionDep,
     settings: SettingsDep,
@@ -277,7 +281,7 @@ def _recording_signal(r: AxleboxRecording):
 
 @router.get("/axlebox-recordings/{recording_id}/figures/moving-rms", responses=FIGURE_RESPONSES)
 def moving_rms_figure(
-    recording_id: int,
+    recording_id: RecordingId,
     request: Request,
     session: SessionDep,
     settings: SettingsDep,
@@ -337,7 +341,7 @@ def moving_rms_figure(
 
 @router.get("/axlebox-recordings/{recording_id}/figures/spectrum", responses=FIGURE_RESPONSES)
 def spectrum_figure(
-    recording_id: int,
+    recording_id: RecordingId,
     request: Request,
     session: SessionDep,
     max_points: MaxPoints = 4000,
