@@ -271,3 +271,38 @@ def test_arbitrary_bytes_give_invalid_input_or_a_recording():
             assert np.isfinite(rec.acceleration).all()
 
     check()
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "needle"),
+    [
+        ("mileage_km", "eighty thousand", "not a number"),
+        ("sample_rate_hz", "fast", "not a number"),
+        ("side", "middle", "L or R"),
+        ("axle", "0", "positive integer"),
+        ("axle", "2.5", "positive integer"),
+        ("recorded_at", "yesterday", "ISO 8601"),
+        ("full_scale", "inf", "finite"),
+    ],
+)
+def test_bad_metadata_names_key_and_line(key, value, needle):
+    meta = [("trainset", "T1"), (key, value)]
+    e = err(csv_text(uniform_rows(), meta=meta))
+    assert (e.field, e.line) == (key, 2)
+    assert needle in e.problem
+
+
+def test_metadata_is_normalised():
+    meta = [("side", "r"), ("axle", "3"), ("mileage_km", "1234,5"), ("recorded_at",
+            "2026-11-02T08:15:00Z")]  # fmt: skip
+    rec = read_axlebox(csv_text(uniform_rows(), meta=meta))
+    assert rec.metadata["side"] == "R" and rec.metadata["axle"] == 3
+    assert rec.metadata["mileage_km"] == 1234.5
+    assert rec.metadata["recorded_at"] == "2026-11-02T08:15:00Z"
+
+
+def test_bad_parquet_metadata_names_the_key():
+    rec = AxleboxRecording(np.ones(100), 1000.0, metadata={"side": "X"})
+    with pytest.raises(InvalidRecording) as exc:
+        read_axlebox(write_axlebox_parquet(rec))
+    assert exc.value.field == "side" and exc.value.line is None

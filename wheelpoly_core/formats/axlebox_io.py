@@ -49,7 +49,10 @@ _ACCEL_COLUMNS = {
     "accel": None,
     "acceleration": None,
 }
-_NUMERIC_META = {"sample_rate_hz", "mileage_km", "speed_kmh", "full_scale", "axle", "car"}
+_NUMERIC_META = {
+    "sample_rate_hz", "mileage_km", "mileage_since_reprofiling_km", "speed_kmh", "full_scale",
+    "axle", "car",
+}  # fmt: skip
 MIN_SAMPLES = 16
 """Fewer samples than this are no recording."""
 SPEED_MAX_KMH = 600.0
@@ -125,6 +128,7 @@ def _parse_csv(raw: bytes):
     except UnicodeDecodeError as exc:
         raise InvalidRecording(f"not UTF-8 text ({exc.reason})", field="file") from None
     meta: dict = {}
+    meta_lines: dict[str, int] = {}
     n_meta = 0
     has_header = False
     for ln in io.StringIO(text):
@@ -140,6 +144,7 @@ def _parse_csv(raw: bytes):
         if ":" in body:
             k, v = body.split(":", 1)
             meta[k.strip()] = _meta_value(k.strip(), v)
+            meta_lines[k.strip()] = n_meta
     if not has_header:
         raise InvalidRecording("no header line with column names", field="file")
     header_line = n_meta + 1
@@ -150,7 +155,7 @@ def _parse_csv(raw: bytes):
         )  # fmt: skip
         return (
             {str(c).strip(): df[c].to_numpy(dtype=np.float64, copy=True) for c in df.columns},
-            meta,
+            _checked_metadata(meta, meta_lines),
             lambda i: header_line + 1 + int(i),
         )
     except (ValueError, TypeError):
@@ -182,7 +187,7 @@ def _parse_csv(raw: bytes):
     def line_of(i: int) -> int:
         return header_line + 1 + int(i)
 
-    return cols, meta, line_of
+    return cols, _checked_metadata(meta, meta_lines), line_of
 
 
 def _parse_parquet(raw: bytes):
@@ -207,7 +212,54 @@ def _parse_parquet(raw: bytes):
         except (TypeError, ValueError):
             raise InvalidRecording("column is not numeric", field=name) from None
 
-    return cols, meta, None
+    return cols, _checked_metadata(meta, {}), None
+
+
+_NUMBER_KEYS = ("sample_rate_hz", "mileage_km", "mileage_since_reprofiling_km", "speed_kmh",
+                "full_scale")  # fmt: skip
+
+
+def _checked_metadata(meta: dict, lines: dict[str, int]) -> dict:
+    """Validate the metadata the analysis and the pairing rely on (numbers, side, axle,
+    recorded_at); errors name the key and, for CSV, its line."""
+    from datetime import datetime
+
+    out = dict(meta)
+
+    def bad(key, problem):
+        raise InvalidRecording(problem, field=key, line=lines.get(key))
+
+    for key in _NUMBER_KEYS:
+        if out.get(key) is None:
+            continue
+        v = out[key]
+        if isinstance(v, str):
+            try:
+                v = float(v.replace(",", "."))
+            except ValueError:
+                bad(key, f"not a number: {out[key]!r}")
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            bad(key, f"not a finite number: {out[key]!r}")
+        out[key] = float(v)
+    if out.get("side") is not None:
+        side = str(out["side"]).strip().upper()
+        if side not in ("L", "R"):
+            bad("side", f"side must be L or R, got {out['side']!r}")
+        out["side"] = side
+    if out.get("axle") is not None:
+        try:
+            axle = int(str(out["axle"]).strip())
+        except ValueError:
+            axle = 0
+        if axle < 1:
+            bad("axle", f"axle must be a positive integer, got {out['axle']!r}")
+        out["axle"] = axle
+    if out.get("recorded_at") is not None:
+        try:
+            datetime.fromisoformat(str(out["recorded_at"]).strip())
+        except ValueError:
+            bad("recorded_at", f"not an ISO 8601 date-time: {out['recorded_at']!r}")
+    return out
 
 
 def _where(line_of, i):
