@@ -28,7 +28,11 @@ def analyze_axlebox(
     ] = 2.0,
     unit: Annotated[
         str | None,
-        typer.Option("--unit", help="Unit of a bare 'accel' column, and of the report: m/s2|g."),
+        typer.Option("--unit", help="Unit of a bare 'accel' column: m/s2 or g."),
+    ] = None,
+    report_unit: Annotated[
+        str | None,
+        typer.Option("--report-unit", help="Report in this unit (m/s2 or g; default: input's)."),
     ] = None,
     estimate_circumference: Annotated[
         bool,
@@ -54,7 +58,7 @@ def analyze_axlebox(
             speed_kmh=speed_kmh,
         )  # fmt: skip
         result = analyze_recording(
-            rec, radius_m=radius_m, window_s=window_s, unit=unit,
+            rec, radius_m=radius_m, window_s=window_s, unit=report_unit,
             estimate_circumference_from_signal=estimate_circumference,
         )  # fmt: skip
     except InvalidInput as exc:

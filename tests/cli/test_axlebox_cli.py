@@ -106,3 +106,14 @@ def test_circumference_option(tmp_path):
     res = run(path, "--radius-m", 0.44, "--estimate-circumference")
     line = next(ln for ln in res.stdout.splitlines() if ln.startswith("circumference"))
     assert float(line.split(":")[1].split()[0]) == pytest.approx(true_c, rel=1e-4)
+
+
+def test_report_unit_conversion():
+    res = run(FIXTURE, "--radius-m", 0.45, "--window-s", 1, "--json", "--report-unit", "m/s2")
+    assert res.exit_code == 0, res.output
+    d = json.loads(res.stdout)
+    assert d["unit"] == "m/s2"
+    rms_g = math.sqrt(0.2**2 / 2 + 2.0**2 / 2 + 0.1**2)
+    assert d["moving_rms"]["mean"] == pytest.approx(rms_g * 9.80665, rel=5e-3)
+    res = run(FIXTURE, "--radius-m", 0.45, "--report-unit", "furlong")
+    assert res.exit_code == 2 and "field 'unit'" in res.stderr
