@@ -901,6 +901,9 @@ def analyze_recording(
         raise InvalidParameter(f"wheel radius {radius_m!r} m outside 0.1–1 m", field="radius_m")
     if not (0 < speed_tolerance < 1):
         raise InvalidParameter("must be in (0, 1)", field="speed_tolerance")
+    for name, val in (("n_peaks", n_peaks), ("max_order", max_order), ("block_revs", block_revs)):
+        if int(val) != val or val < 1:
+            raise InvalidParameter(f"must be a positive integer, got {val!r}", field=name)
     _check_overlap(overlap)
     fs = rec.sample_rate_hz
     out_unit = normalize_unit(unit or rec.unit)

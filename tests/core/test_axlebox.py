@@ -365,6 +365,13 @@ def test_too_short_record_and_bad_parameters():
     with pytest.raises(InvalidParameter) as exc:
         analyze_recording(rec, radius_m=R, window_s=1.0, overlap=1.0)
     assert exc.value.field == "overlap"
+    for name in ("n_peaks", "max_order", "block_revs"):
+        with pytest.raises(InvalidParameter) as exc:
+            analyze_recording(rec, radius_m=R, window_s=1.0, **{name: 0})
+        assert exc.value.field == name
+    with pytest.raises(InvalidParameter) as exc:
+        analyze_recording(rec, radius_m=R, window_s=1.0, speed_tolerance=0.0)
+    assert exc.value.field == "speed_tolerance"
 
 
 def test_to_dict_is_plain_json():
