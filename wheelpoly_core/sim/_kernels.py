@@ -30,6 +30,24 @@ _JIT = {"cache": True, "fastmath": True, "nogil": True}
 
 
 @nb.njit(**_JIT)
+def _slab_at_pad(X, V, php, pseg, s, slab0, ns, kp, cp):
+    """k_pad z_slab + c_pad ż_slab at pad s."""
+    o = slab0 + pseg[s] * ns
+    zs = 0.0
+    for n in range(ns):
+        zs += php[s, n] * (kp * X[o + n] + cp * V[o + n])
+    return zs
+
+
+@nb.njit(**_JIT)
+def _slab_load(A, php, pseg, s, slab0, ns, f):
+    """Add the pad force f (both rails) to the slab modal accelerations."""
+    o = slab0 + pseg[s] * ns
+    for n in range(ns):
+        A[o + n] += f * php[s, n]
+
+
+@nb.njit(**_JIT)
 def accelerations(
     X, V, t, A, P, zr, zw_buf,
     K, kqq, kww, kqw, cq, shape_scale, a1,
@@ -68,7 +86,53 @@ def accelerations(
         u1[k] = kp * X[o1 + k] + cp * V[o1 + k]
         a0[k] = 0.0
         a1r[k] = 0.0
-    for s in range(n_pad):
+    # pads in blocks of 4 rows (register blocking: u and a are loaded once per block)
+    n_full = n_pad - n_pad % 4
+    for s0 in range(0, n_full, 4):
+        z0 = zp[s0]
+        z1 = zp[s0 + 1]
+        z2 = zp[s0 + 2]
+        z3 = zp[s0 + 3]
+        g00 = 0.0
+        g01 = 0.0
+        g02 = 0.0
+        g03 = 0.0
+        g10 = 0.0
+        g11 = 0.0
+        g12 = 0.0
+        g13 = 0.0
+        for k in range(K):
+            x0 = u0[k]
+            x1 = u1[k]
+            g00 += z0[k] * x0
+            g01 += z1[k] * x0
+            g02 += z2[k] * x0
+            g03 += z3[k] * x0
+            g10 += z0[k] * x1
+            g11 += z1[k] * x1
+            g12 += z2[k] * x1
+            g13 += z3[k] * x1
+        if ns > 0:
+            zs0 = _slab_at_pad(X, V, php, pseg, s0, slab0, ns, kp, cp)
+            zs1 = _slab_at_pad(X, V, php, pseg, s0 + 1, slab0, ns, kp, cp)
+            zs2 = _slab_at_pad(X, V, php, pseg, s0 + 2, slab0, ns, kp, cp)
+            zs3 = _slab_at_pad(X, V, php, pseg, s0 + 3, slab0, ns, kp, cp)
+            g00 -= zs0
+            g10 -= zs0
+            g01 -= zs1
+            g11 -= zs1
+            g02 -= zs2
+            g12 -= zs2
+            g03 -= zs3
+            g13 -= zs3
+            _slab_load(A, php, pseg, s0, slab0, ns, g00 + g10)
+            _slab_load(A, php, pseg, s0 + 1, slab0, ns, g01 + g11)
+            _slab_load(A, php, pseg, s0 + 2, slab0, ns, g02 + g12)
+            _slab_load(A, php, pseg, s0 + 3, slab0, ns, g03 + g13)
+        for k in range(K):
+            a0[k] -= g00 * z0[k] + g01 * z1[k] + g02 * z2[k] + g03 * z3[k]
+            a1r[k] -= g10 * z0[k] + g11 * z1[k] + g12 * z2[k] + g13 * z3[k]
+    for s in range(n_full, n_pad):
         z = zp[s]
         f0 = 0.0
         f1 = 0.0
@@ -76,14 +140,10 @@ def accelerations(
             f0 += z[k] * u0[k]
             f1 += z[k] * u1[k]
         if ns > 0:
-            o = slab0 + pseg[s] * ns
-            zs = 0.0
-            for n in range(ns):
-                zs += php[s, n] * (kp * X[o + n] + cp * V[o + n])
+            zs = _slab_at_pad(X, V, php, pseg, s, slab0, ns, kp, cp)
             f0 -= zs
             f1 -= zs
-            for n in range(ns):
-                A[o + n] += (f0 + f1) * php[s, n]
+            _slab_load(A, php, pseg, s, slab0, ns, f0 + f1)
         for k in range(K):
             a0[k] -= f0 * z[k]
             a1r[k] -= f1 * z[k]

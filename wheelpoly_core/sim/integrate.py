@@ -365,9 +365,12 @@ def run_compiled(system: CoupledSystem, X: np.ndarray, V: np.ndarray, n_steps: i
 # --------------------------------------------------------------------------------------
 # plain-numpy reference of the same step
 # --------------------------------------------------------------------------------------
-def accelerations_numpy(system: CoupledSystem, X: np.ndarray, V: np.ndarray, t: float):
-    """A, P, zr of the state (X, V) at time t, written with numpy array operations."""
-    ka = system.kernel_arrays()
+def accelerations_numpy(
+    system: CoupledSystem, X: np.ndarray, V: np.ndarray, t: float, ka: dict | None = None
+):
+    """A, P, zr of the state (X, V) at time t, written with numpy array operations
+    (``ka``: the system's :meth:`~CoupledSystem.kernel_arrays`, built once by the caller)."""
+    ka = system.kernel_arrays() if ka is None else ka
     K = ka["K"]
     ns, n_seg = ka["ns"], ka["n_seg"]
     s0 = 4 * K
@@ -432,7 +435,7 @@ def run_numpy(system: CoupledSystem, X: np.ndarray, V: np.ndarray, n_steps: int)
     for key in ("out_force", "out_box", "out_angle", "out_rail"):
         outs[key] = np.zeros((n_out, 8))
     X, V = X.copy(), V.copy()
-    A, P, zr = accelerations_numpy(system, X, V, 0.0)
+    A, P, zr = accelerations_numpy(system, X, V, 0.0, ka)
     A_prev = np.zeros_like(A)
     in_loss = np.zeros(8, dtype=bool)
     i_out = 0
@@ -460,7 +463,7 @@ def run_numpy(system: CoupledSystem, X: np.ndarray, V: np.ndarray, n_steps: int)
         X = X + V * dt + cx1 * A - cx2 * A_prev
         V = V + cv1 * A - cv2 * A_prev
         A_prev = A
-        A, P, zr = accelerations_numpy(system, X, V, (step + 1) * dt)
+        A, P, zr = accelerations_numpy(system, X, V, (step + 1) * dt, ka)
     return outs, X, V
 
 
