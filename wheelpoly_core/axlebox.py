@@ -570,6 +570,28 @@ class OrderSpectrum:
         k = np.asarray(orders) * self.block_revs
         return self.amplitude[np.clip(np.round(k).astype(int), 0, self.amplitude.size - 1)]
 
+    def band_levels(self, orders) -> np.ndarray:
+        """Amplitude equivalent of the power in the band [n − ½, n + ½] of each order n:
+        a_n = √(2·Σ PSD·Δo) over the band (edge bins counted half) [unit].
+
+        Equal to the line's amplitude when the line sits anywhere inside the band (the Hann
+        leakage stays within ±2 bins), so a circumference that is off by a few per cent (the
+        line at 20.2 instead of 20) does not hide the order as the exact bin would.
+        """
+        b = self.block_revs
+        d_o = float(self.order[1] - self.order[0])
+        c = np.concatenate(([0.0], np.cumsum(self.psd)))
+        out = []
+        for n in np.asarray(orders, dtype=int):
+            lo, hi = n * b - b // 2, n * b + b // 2  # band edges as bin indices
+            lo_c, hi_c = max(lo, 0), min(hi, self.psd.size - 1)
+            power = c[hi_c + 1] - c[lo_c]
+            if b % 2 == 0:  # bins exactly on the edges are shared with the neighbours
+                power -= 0.5 * (self.psd[lo_c] if lo >= 0 else 0.0)
+                power -= 0.5 * (self.psd[hi_c] if hi <= self.psd.size - 1 else 0.0)
+            out.append(math.sqrt(max(2.0 * power * d_o, 0.0)))
+        return np.asarray(out)
+
 
 def wheel_angle_revs(speed_kmh: np.ndarray, fs: float, circumference_m: float) -> np.ndarray:
     """Wheel angle [revolutions] at every sample: θ = s / C with s = ∫ v dt by the trapezoid
@@ -778,6 +800,9 @@ class AxleboxAnalysis:
 
     Attributes are in ``unit``; ``frequency_hz``/``psd``/``amplitude`` hold the averaged
     spectrum over the selected stretch; ``order_spectrum`` the order-tracked spectrum or None.
+    In ``to_dict()["order_spectrum"]`` each integer order n has ``level`` = the band level
+    (:meth:`OrderSpectrum.band_levels`, power in [n − ½, n + ½] as a 0-peak amplitude),
+    ``bin_level`` = the amplitude of the exact bin, ``psd`` = the PSD of that bin.
     """
 
     unit: str
@@ -801,9 +826,15 @@ class AxleboxAnalysis:
             orders = np.arange(1, self.max_order + 1)
             orders = orders[orders * os_.block_revs < os_.amplitude.size]
             k = orders * os_.block_revs
+            band = os_.band_levels(orders)
             osp = [
-                {"order": int(n), "level": float(os_.amplitude[i]), "psd": float(os_.psd[i])}
-                for n, i in zip(orders, k, strict=True)
+                {
+                    "order": int(n),
+                    "level": float(lv),
+                    "bin_level": float(os_.amplitude[i]),
+                    "psd": float(os_.psd[i]),
+                }
+                for n, i, lv in zip(orders, k, band, strict=True)
             ]
         info = dict(self.spectrum_info)
         if self.order_spectrum is not None:

@@ -509,3 +509,19 @@ def test_standstill_recording_says_so():
     with pytest.raises(InvalidRecording) as exc:
         analyze_recording(rec, radius_m=R, require_orders=True)
     assert exc.value.field == "speed_kmh"
+
+
+def test_band_level_keeps_an_order_that_a_wrong_radius_moves_off_its_bin():
+    x, v, _ = ramp_signal(order=20, amplitude=5.0, radius=R * 1.01)  # wheel 1 % larger
+    d = analyze_recording(AxleboxRecording(x, FS, speed_kmh=v), radius_m=R).to_dict()
+    o20 = next(o for o in d["order_spectrum"] if o["order"] == 20)
+    # the line sits at 20/1.01 = 19.80 (3 bins of 1/16 off 20): the exact bin misses it …
+    assert d["order_peaks"][0]["order"] == pytest.approx(20 / 1.01, abs=0.02)
+    assert o20["bin_level"] < 0.1 * 5.0
+    # … the band [19.5, 20.5] holds its whole power: A within 3 % (noise adds < 0.5 %)
+    assert o20["level"] == pytest.approx(5.0, rel=0.03)
+    # and with the right radius band and bin agree
+    d = analyze_recording(AxleboxRecording(x, FS, speed_kmh=v), radius_m=R * 1.01).to_dict()
+    o20 = next(o for o in d["order_spectrum"] if o["order"] == 20)
+    assert o20["level"] == pytest.approx(o20["bin_level"], rel=0.02)
+    assert o20["level"] == pytest.approx(5.0, rel=0.03)
