@@ -6,23 +6,33 @@ Flat geometry (R: wheel radius):
   r(x) = −(D_f/2)·(1 − cos(2πx/L_f)) for 0 ≤ x ≤ L_f, and D_f = L_f²/(16R);
 - fresh (chord) flat of chord length L and depth d:  d = R − √(R² − L²/4) ≈ L²/(8R).
 
-Detection (:func:`detect_flats`) works on the order-1-removed, closure-corrected profile:
+Detection (:func:`detect_flats`) works on the order-1-removed, closure-corrected profile.
+A flat is a *local* dip: its spectrum is a smooth continuum (the transform of a pulse of
+length L_f, flat up to order ≈ C/L_f), while a polygon is *periodic*: a few sharp spectral
+lines.  The baseline is therefore the periodic part of the profile:
 
-1. a smooth baseline — the least-squares Fourier series up to ``baseline_order`` (default 20,
-   wavelengths ≥ C/20 ≈ 144 mm) — is fitted to the samples *outside* candidate dips
-   (each run below −threshold/2 that reaches −threshold, widened by half its length + 3
-   samples on each side), iterating three times (the first pass uses all samples);
-2. the residual r − baseline has a dip where it falls below −threshold, with
+1. polygon lines — the orders k in (``baseline_order``, ``polygon_max_order``] (default
+   20 … 60) whose amplitude a_k = 2|X_k|/N is at least ``line_min_um`` (5 µm) and at least
+   ``line_ratio`` (2) times the median amplitude of the orders k ± 10 (the local continuum);
+   at most the ``max_lines`` (12) strongest are kept;
+2. the baseline is the least-squares Fourier series of orders 0 … ``baseline_order`` plus the
+   polygon lines, fitted to the samples *outside* candidate dips (each run below −threshold/2
+   that reaches −threshold, widened by half its length + 3 samples on each side), iterated up
+   to ``iterations`` times until the dip mask no longer changes (the first pass uses all
+   samples);
+3. the residual r − baseline has a dip where it falls below −threshold, with
    threshold = max(``min_depth_um`` (50 µm), ``k_sigma``·σ_robust), σ_robust = 1.4826·MAD
    of the first (unmasked) residual;
-3. per dip: depth D = −min(residual); the width w_f where the residual is below −f·D
+4. per dip: depth D = −min(residual); the width w_f where the residual is below −f·D
    (f = ``depth_fraction``, default 0.5; crossings linearly interpolated); the length is the
    haversine-equivalent L_f = w_f / (1 − arccos(1 − 2f)/π)  (= 2·w_0.5 for f = ½);
    the position is the midpoint of the two crossings.
 
-Smooth harmonics up to ``baseline_order`` lie entirely in the baseline and harmonics of higher
-order stay below the 50 µm threshold unless their amplitude exceeds it, so smooth polygonal
-profiles give no flats.
+Harmonics up to ``baseline_order`` and polygon lines lie entirely in the baseline; whatever
+periodic content is left (orders above 20 that are neither a line nor above the threshold)
+stays below the 50 µm threshold, so polygonal profiles give no flats.  A flat's own spectrum
+is a continuum with no line, so it is not absorbed; its share of the fitted orders is taken
+out by fitting them outside the dip only.
 """
 
 from __future__ import annotations
@@ -31,10 +41,6 @@ from dataclasses import asdict, dataclass
 from functools import lru_cache
 
 import numpy as np
-
-#: Largest Shannon number 2·K·g/N (order K, gap g samples of N) of the masked baseline fit;
-#: at 2.8 a gap multiplies the noise by at most ~3 in the baseline across it.
-GAP_SHANNON = 2.8
 
 
 @dataclass(frozen=True)
@@ -98,6 +104,7 @@ def chord_depth_mm(length_mm: float, radius_mm: float) -> float:
 
 @lru_cache(maxsize=8)
 def _design(n: int, order: int) -> np.ndarray:
+    """[1, cos kθ, sin kθ] for k = 1 … order at θ_j = 2πj/n: shape (n, 2·order + 1)."""
     theta = 2 * np.pi * np.arange(n) / n
     k = np.arange(1, order + 1)
     a = np.empty((n, 2 * order + 1))
@@ -108,65 +115,81 @@ def _design(n: int, order: int) -> np.ndarray:
     return a
 
 
-@lru_cache(maxsize=8)
-def _gram(n: int, order: int) -> np.ndarray:
-    g = np.diag(np.concatenate(([float(n)], np.full(2 * order, n / 2.0))))
-    g.setflags(write=False)
-    return g
-
-
-def _masked_fit(
-    r: np.ndarray,
-    mask: np.ndarray,
-    order: int,
-    spec: np.ndarray | None = None,
-    penalty: np.ndarray | None = None,
-    design_order: int | None = None,
+def polygon_lines(
+    spec: np.ndarray,
+    n: int,
+    *,
+    low_order: int = 20,
+    max_order: int = 60,
+    min_amplitude_um: float = 5.0,
+    ratio: float = 2.0,
+    max_lines: int = 12,
+    half_window: int = 10,
 ) -> np.ndarray:
-    """Fourier series (orders 0..order) fitted to the samples outside *mask*.
+    """Orders of the polygon's spectral lines above ``low_order``.
 
-    Normal equations (AᵀA − A_mᵀA_m + diag(penalty)) c = Aᵀr − A_mᵀr_m (AᵀA is diagonal for
-    the full circle), so the cost is O(order²·|mask|) instead of a full lstsq.  ``penalty``
-    (one value per coefficient of ``design_order``, default none) is the σ²/P_k of a Gaussian
-    prior (see :func:`_prior_penalty`).  ``design_order`` (≥ order, default order) names the
-    cached design matrix whose first columns are used.
+    Parameters
+    ----------
+    spec : ndarray
+        ``numpy.fft.rfft`` of one revolution of N samples [µm].
+    n : int
+        N.
+    low_order, max_order : int
+        Search the orders low_order < k ≤ min(max_order, N/4).
+    min_amplitude_um, ratio : float
+        A line has a_k = 2|X_k|/N ≥ min_amplitude_um [µm] and a_k ≥ ratio · median(a_j,
+        |j − k| ≤ half_window), the local continuum (a flat's spectrum is smooth over such a
+        window: its main lobe spans ≈ 2C/L_f ≥ 72 orders for L_f ≤ 80 mm on C = 2.9 m).
+    max_lines : int
+        Keep at most this many, the strongest.
+
+    Returns
+    -------
+    ndarray of int, ascending
+    """
+    hi = int(min(max_order, n // 4))
+    if hi <= low_order:
+        return np.zeros(0, dtype=int)
+    amp = 2.0 * np.abs(spec[: hi + half_window + 1]) / n
+    ks = np.arange(low_order + 1, hi + 1)
+    lo_j = np.maximum(ks - half_window, 1)
+    windows = [amp[a : b + 1] for a, b in zip(lo_j, ks + half_window, strict=True)]
+    cont = np.array([np.median(w) for w in windows])
+    a_k = amp[ks]
+    ok = (a_k >= min_amplitude_um) & (a_k >= ratio * cont)
+    lines = ks[ok]
+    if lines.size > max_lines:
+        lines = lines[np.argsort(a_k[ok])[::-1][:max_lines]]
+    return np.sort(lines)
+
+
+def _fourier_baseline(
+    r: np.ndarray, spec: np.ndarray, orders: np.ndarray, mask: np.ndarray | None
+) -> np.ndarray:
+    """Least-squares Fourier series of the given orders (and 0) fitted outside *mask*.
+
+    Normal equations G c = b with G = AᵀA − A_mᵀA_m (AᵀA = diag(N, N/2, …) for the full
+    circle) and b = Aᵀr − A_mᵀr_m, where Aᵀr comes from the FFT: the cost is
+    O(K²·|mask|) instead of a full lstsq.  The baseline is synthesised by an inverse FFT.
     """
     n = r.shape[0]
-    big = order if design_order is None else design_order
-    cols = np.r_[0 : order + 1, big + 1 : big + 1 + order]
-    a = _design(n, big)[:, cols]
-    spec = (np.fft.rfft(r) if spec is None else spec)[: order + 1]
-    atr = np.concatenate((spec.real, -spec.imag[1:]))
-    am = a[mask]
+    k = orders.shape[0]
+    out = np.zeros(spec.shape[0], dtype=complex)
+    if mask is None or not mask.any():
+        out[0] = spec[0]
+        out[orders] = spec[orders]
+        return np.fft.irfft(out, n)
+    top = int(orders[-1])
+    cols = np.concatenate(([0], orders, top + orders))
+    am = _design(n, top)[mask][:, cols]
     g = -(am.T @ am)
-    diag = np.diag(_gram(n, order))
-    g[np.diag_indices_from(g)] += diag if penalty is None else diag + penalty[cols]
-    coef = np.linalg.solve(g, atr - am.T @ r[mask])
-    return a @ coef
-
-
-def _prior_penalty(
-    spec: np.ndarray, n: int, order: int, sigma_um: float, dip_um: float
-) -> np.ndarray:
-    """σ²/P_k per coefficient: P_k = (a_k + b)²/2, a_k = 2|X_k|/N the full-circle amplitudes.
-
-    b = (2/N)·Σ|dips| bounds the amplitude any order can owe to the dips (the baseline under a
-    dip differs from the full-circle spectrum by at most that).
-
-    The baseline is the posterior mean of a Gaussian model whose coefficient variances are the
-    profile's own order spectrum (the flats inflate it, so it is a conservative prior) and
-    whose noise is the robust σ: orders that carry a polygon are fitted freely, orders at the
-    noise floor are held near zero, which bounds the error of the baseline across a wide gap.
-    """
-    amp = 2.0 * np.abs(spec[1 : order + 1]) / n
-    pen = max(sigma_um, 1e-3) ** 2 / np.maximum((amp + dip_um) ** 2 / 2.0, 1e-12)
-    return np.concatenate(([0.0], pen, pen))
-
-
-def _lowpass(spec: np.ndarray, n: int, order: int) -> np.ndarray:
-    low = np.zeros_like(spec)
-    low[: order + 1] = spec[: order + 1]
-    return np.fft.irfft(low, n)
+    g[np.diag_indices_from(g)] += np.concatenate(([float(n)], np.full(2 * k, n / 2.0)))
+    s = spec[orders]
+    atr = np.concatenate(([spec[0].real], s.real, -s.imag))
+    c = np.linalg.solve(g, atr - am.T @ r[mask])
+    out[0] = n * c[0]
+    out[orders] = (n / 2.0) * (c[1 : k + 1] - 1j * c[k + 1 :])
+    return np.fft.irfft(out, n)
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
@@ -183,31 +206,35 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return [((s + shift) % n, e - s) for s, e in zip(starts, ends, strict=True)]
 
 
-def _dip_mask(resid: np.ndarray, thr: float) -> np.ndarray | None:
-    """Samples to leave out of the baseline fit: the support of every candidate dip.
+def _dip_mask(resid: np.ndarray, thr: float, support_fraction: float = 0.25) -> np.ndarray | None:
+    """Samples left out of the baseline fit: the support of every candidate dip.
 
-    A candidate is a run below −thr/2 that reaches −thr.  Its support extends outwards to the
-    first sample at or above zero on each side (where a dip on the baseline ends), widened by
-    3 samples + 10 % of the support.  None when there is no candidate.
+    For each run below −thr, with depth D = −min(residual) in it, w_q is the width of the
+    region around the minimum below −q·D (q = ``support_fraction``); the dip is masked over
+    its haversine-equivalent length L_q = w_q/(1 − arccos(1 − 2q)/π) widened by 10 % + 3
+    samples on each side.  Measured relative to the dip's own depth, the mask does not creep
+    along ripple of the residual next to a deep dip.  None when no sample is below −thr.
     """
-    core = resid < -thr
-    if not core.any():
-        return None
     n = resid.shape[0]
+    runs = _runs(resid < -thr)
+    if not runs:
+        return None
     mask = np.zeros(n, dtype=bool)
-    for s, ln in _runs(resid < -0.5 * thr):
-        if not core[np.arange(s, s + ln) % n].any():
-            continue
-        cap = ln // 2 + 3
+    shape = 1.0 - np.arccos(1.0 - 2.0 * support_fraction) / np.pi
+    for s, ln in runs:
+        idx = np.arange(s, s + ln) % n
+        i_min = int(idx[np.argmin(resid[idx])])
+        level = support_fraction * float(resid[i_min])
         left = 0
-        while left < cap and resid[(s - left - 1) % n] < 0.0:
+        while left < n and resid[(i_min - left - 1) % n] < level:
             left += 1
         right = 0
-        while right < cap and resid[(s + ln + right) % n] < 0.0:
+        while right < n and resid[(i_min + right + 1) % n] < level:
             right += 1
-        grow = 3 + (ln + left + right) // 10
-        left, right = min(left + grow, cap), min(right + grow, cap)
-        mask[np.arange(s - left, s + ln + right) % n] = True
+        length = (left + right + 1) / shape
+        centre = i_min + (right - left) / 2.0
+        half = 0.55 * length + 3.0
+        mask[np.arange(int(np.floor(centre - half)), int(np.ceil(centre + half)) + 1) % n] = True
     return mask
 
 
@@ -217,11 +244,15 @@ def detect_flats(
     *,
     radius_mm: float | None = None,
     start_mm: float = 0.0,
-    baseline_order: int = 40,
+    baseline_order: int = 20,
     min_depth_um: float = 50.0,
     k_sigma: float = 5.0,
     depth_fraction: float = 0.5,
-    iterations: int = 8,
+    iterations: int = 6,
+    polygon_max_order: int = 60,
+    line_min_um: float = 5.0,
+    line_ratio: float = 2.0,
+    max_lines: int = 12,
 ) -> tuple[list[Flat], np.ndarray]:
     """Find flats in a periodic (closure-corrected, order-1-removed) profile.
 
@@ -237,6 +268,8 @@ def detect_flats(
         Position of sample 0 [mm].
     baseline_order, min_depth_um, k_sigma, depth_fraction, iterations
         See the module docstring.
+    polygon_max_order, line_min_um, line_ratio, max_lines
+        Polygon-line search (:func:`polygon_lines`); ``polygon_max_order=0`` switches it off.
 
     Returns
     -------
@@ -246,9 +279,17 @@ def detect_flats(
     """
     r = np.asarray(r_um, dtype=float)
     n = r.shape[0]
-    order = int(min(baseline_order, n // 4))
+    low = int(min(baseline_order, n // 4))
     spec = np.fft.rfft(r)
-    resid = r - _lowpass(spec, n, order)
+    line_opts = {
+        "max_order": polygon_max_order,
+        "min_amplitude_um": line_min_um,
+        "ratio": line_ratio,
+        "max_lines": max_lines,
+    }
+    lines = polygon_lines(spec, n, low_order=low, **line_opts)
+    orders = np.concatenate((np.arange(1, low + 1), lines)).astype(int)
+    resid = r - _fourier_baseline(r, spec, orders, None)
     # robust noise scale of the first residual (MAD; the dips are too short to move it)
     med = np.median(resid)
     sigma = 1.4826 * float(np.median(np.abs(resid - med)))
@@ -258,19 +299,18 @@ def detect_flats(
         mask = _dip_mask(resid, thr)
         if mask is None:
             break
-        # prior from the current residual: noise scale outside the dips, dip amplitude bound
-        out = resid[~mask]
-        s_out = 1.4826 * float(np.median(np.abs(out - np.median(out))))
-        dip = 2.0 / n * float(np.sum(np.abs(resid[mask])))
-        penalty = _prior_penalty(spec, n, order, s_out, dip)
         if previous is not None and np.array_equal(mask, previous):
             break  # converged
+        if 2 * int(mask.sum()) > n:
+            break  # dips over half the circle: no baseline to fit outside them
         previous = mask
-        # a Fourier series of order K is determined across a gap of g samples only while the
-        # Shannon number 2Kg/N stays small: the longest gap sets the usable order
-        gap = max(ln for _, ln in _runs(mask))
-        k = int(min(order, max(1, GAP_SHANNON * n // (2 * gap))))
-        resid = r - _masked_fit(r, mask, k, spec, penalty, design_order=order)
+        resid = r - _fourier_baseline(r, spec, orders, mask)
+        # the lines again, on the spectrum without the dips (the residual inside the mask is
+        # the dips' estimate): a flat's continuum no longer hides a weaker polygon order
+        clean = spec - np.fft.rfft(np.where(mask, resid, 0.0))
+        lines = polygon_lines(clean, n, low_order=low, **line_opts)
+        orders = np.concatenate((np.arange(1, low + 1), lines)).astype(int)
+        resid = r - _fourier_baseline(r, spec, orders, mask)
     flats = []
     f = float(depth_fraction)
     shape = 1.0 - np.arccos(1.0 - 2.0 * f) / np.pi
