@@ -192,6 +192,14 @@ def test_dashboard_in_headless_chromium(live_server, app, settings, tmp_path):
             assert page.locator("#fig-order-spectrum .bars path").count() >= 30
             assert page.locator("#fig-spectrum canvas").count() >= 1
             assert page.locator("#reasons li").count() >= 1
+            # choosing the oldest profile redraws its figures (1 000 km after re-profiling)
+            options = page.locator("#select-profile option")
+            assert options.count() == 5
+            oldest = options.first.get_attribute("value")
+            page.select_option("#select-profile", oldest)
+            page.wait_for_selector(f'body[data-redrawn="{oldest}"]', timeout=20_000)
+            title = page.locator("#fig-order-spectrum .gtitle").text_content()
+            assert "2,351,000 km" in title, title
             page.screenshot(path=str(tmp_path / "wheel.png"), full_page=True)
             # a wrong key: the API's 401 brings the key form back, and a good key recovers
             page.goto(f"{base}/dashboard?key=wp_wrong")

@@ -237,10 +237,34 @@
     $(divId).replaceChildren(el("div", { "class": "empty", text: msg }));
   }
 
-  function latest(list, field) {
-    return list.slice().sort(function (a, b) {
-      return String(a[field]).localeCompare(String(b[field])) || a.id - b.id;
-    }).pop();
+  // Fill a <select> with the records (latest selected) and draw the chosen one's figures.
+  function chooser(list, selectId, timeField, divIds, emptyMsg, draw) {
+    var sel = $(selectId);
+    if (!list.length) {
+      sel.disabled = true;
+      divIds.forEach(function (d) { noData(d, emptyMsg); });
+      return null;
+    }
+    var sorted = list.slice().sort(function (a, b) {
+      return (a.mileage_km - b.mileage_km) || String(a[timeField]).localeCompare(String(b[timeField]));
+    });
+    sel.replaceChildren.apply(sel, sorted.map(function (rec) {
+      var since = rec.mileage_since_reprofiling_km;
+      var label = "#" + rec.id + " · " + Math.round(rec.mileage_km).toLocaleString("en") + " km" +
+        (since != null ? " (" + Math.round(since).toLocaleString("en") + " km since re-profiling)" : "") +
+        (rec[timeField] ? " · " + String(rec[timeField]).slice(0, 10) : "");
+      return el("option", { value: String(rec.id), text: label });
+    }));
+    var byId = {};
+    sorted.forEach(function (rec) { byId[String(rec.id)] = rec; });
+    sel.value = String(sorted[sorted.length - 1].id);
+    sel.addEventListener("change", function () {
+      document.body.setAttribute("data-redrawn", "pending");
+      draw(byId[sel.value]).then(function () {
+        document.body.setAttribute("data-redrawn", sel.value);
+      });
+    });
+    return draw(byId[sel.value]);
   }
 
   function wheelPage() {
@@ -266,35 +290,29 @@
       });
       var growth = drawFigure("fig-growth", base + "/figures/growth");
       var profiles = getJson(base + "/profiles").then(function (res) {
-        var list = items(res.body, "profiles");
-        if (!list.length) {
-          ["fig-order-spectrum", "fig-third-octave", "fig-polar"].forEach(function (d) {
-            noData(d, "No profile for this wheel yet.");
+        return chooser(items(res.body, "profiles"), "select-profile", "measured_at",
+          ["fig-order-spectrum", "fig-third-octave", "fig-polar"],
+          "No profile for this wheel yet.",
+          function (p) {
+            var pbase = API + "/profiles/" + p.id + "/figures/";
+            return Promise.all([
+              drawFigure("fig-order-spectrum", pbase + "order-spectrum"),
+              drawFigure("fig-third-octave", pbase + "third-octave"),
+              drawFigure("fig-polar", pbase + "polar"),
+            ]);
           });
-          return;
-        }
-        var p = latest(list, "measured_at");
-        var pbase = API + "/profiles/" + p.id + "/figures/";
-        return Promise.all([
-          drawFigure("fig-order-spectrum", pbase + "order-spectrum"),
-          drawFigure("fig-third-octave", pbase + "third-octave"),
-          drawFigure("fig-polar", pbase + "polar"),
-        ]);
       });
       var recordings = getJson(base + "/axlebox-recordings").then(function (res) {
-        var list = items(res.body, "recordings");
-        if (!list.length) {
-          ["fig-moving-rms", "fig-spectrum"].forEach(function (d) {
-            noData(d, "No axle-box recording for this wheel yet.");
+        return chooser(items(res.body, "recordings"), "select-recording", "recorded_at",
+          ["fig-moving-rms", "fig-spectrum"],
+          "No axle-box recording for this wheel yet.",
+          function (r) {
+            var rbase = API + "/axlebox-recordings/" + r.id + "/figures/";
+            return Promise.all([
+              drawFigure("fig-moving-rms", rbase + "moving-rms"),
+              drawFigure("fig-spectrum", rbase + "spectrum"),
+            ]);
           });
-          return;
-        }
-        var r = latest(list, "recorded_at");
-        var rbase = API + "/axlebox-recordings/" + r.id + "/figures/";
-        return Promise.all([
-          drawFigure("fig-moving-rms", rbase + "moving-rms"),
-          drawFigure("fig-spectrum", rbase + "spectrum"),
-        ]);
       });
       Promise.all([health, growth, profiles, recordings]).then(function () {
         hideMessage();
