@@ -125,3 +125,41 @@ def test_haversine_flat_loss_and_impact_sequence(short_scenario):
         assert fw[i_peak] > 2 * 6e4
         assert tw[i_zero[0]] < tw[i_peak]
     assert res.contact_loss_events[0] == 2 and np.all(res.contact_loss_events[2:] == 0)
+
+
+def test_rail_irregularity_equals_wheel_roughness_for_the_leading_wheel(short_scenario):
+    # δ = z_w − z_r + r(θ) + h(x): a rail-top profile h starting under the leading wheelset
+    # equals the same profile carried by its wheels, until wheelset 2 (2.5 m behind) reaches
+    # it. Grids aligned (dx = 2πR/3600, start on a grid point): agreement to round-off.
+    from wheelpoly_core.sim import RailIrregularity
+
+    dx = 2 * np.pi * 0.43 / 3600
+    start = (2400 + round(24.0 / dx)) * dx  # a grid point beyond span + margin
+    sc = short_scenario.with_overrides({"numerics.start_position": start})
+    r = harmonic(20, 2e-5)
+    by_wheel = simulate(sc, wheel_roughness({"1L": r, "1R": r}), speed_kmh=V_KMH, revolutions=1)
+    i0 = round(start / dx)
+    n = int(sc.track.rail_length / dx) + 2
+    h = np.zeros(n)
+    idx = np.arange(i0 - 10, n)  # from a few samples before the start: the convected
+    h[idx] = r[(idx - i0) % 3600]  # start velocity differences over ±Δt see the same h
+    by_rail = simulate(
+        sc,
+        None,
+        speed_kmh=V_KMH,
+        revolutions=1,
+        rail_irregularity=RailIrregularity(dx, np.vstack([h, h])),
+    )
+    early = by_wheel.time < 2.5 / (V_KMH / 3.6) - 1e-3
+    np.testing.assert_allclose(
+        by_rail.contact_force[early, :2], by_wheel.contact_force[early, :2], rtol=0, atol=1e-6
+    )
+    assert np.ptp(by_wheel.contact_force[early, 0]) > 5e3  # the excitation is felt
+
+
+def test_unstable_time_step_is_refused(short_scenario):
+    from wheelpoly_core.errors import InvalidParameter
+
+    sc = short_scenario.with_overrides({"track.rail_max_mode_frequency": 20000.0})
+    with pytest.raises(InvalidParameter, match=r"numerics\.dt"):
+        simulate(sc, None, speed_kmh=V_KMH, revolutions=0.5)
