@@ -314,6 +314,7 @@ def growth(
             side="right",
             showgrid=False,
             rangemode="tozero",
+            tickmode="auto",  # own round ticks, not ticks synced to the level grid
         )
         layout["margin"] = dict(layout["margin"], r=60)
     fig = go.Figure(layout=layout)

@@ -187,6 +187,7 @@
     function poll() {
       if (timer) window.clearTimeout(timer);
       if (!apiKey()) { askForKey(); return; }
+      if (document.hidden) { timer = window.setTimeout(poll, POLL_MS); return; }  // tab hidden
       getJson(query(), { etag: etag }).then(function (res) {
         hideMessage();
         var now = new Date().toLocaleTimeString();
@@ -213,6 +214,7 @@
       window.history.replaceState(null, "", window.location.pathname + (q.toString() ? "?" + q : ""));
       poll();
     }
+    document.addEventListener("visibilitychange", function () { if (!document.hidden) poll(); });
     selTrainset.addEventListener("change", refilter);
     selStatus.addEventListener("change", refilter);
     setupKeyForm(poll);
