@@ -109,11 +109,24 @@ def simulate_cmd(
         fail(exc.message)
     except OSError as exc:
         fail(f"cannot write {axlebox_out}: {exc.strerror or exc}")
-    doc = result.to_dict()
+    full = result.to_dict()
+    wheel_keys = (
+        "wheelset",
+        "side",
+        "max_contact_force_kn",
+        "min_contact_force_kn",
+        "contact_loss_fraction",
+        "dominant_frequencies_hz",
+    )
+    run_keys = ("wall_time_s", "dt_s", "n_rail_modes", "rail_length_m", "simulated_time_s")
+    doc = {
+        "wheels": [{k: w[k] for k in wheel_keys} for w in full["wheels"]],
+        "run": {k: full["run"][k] for k in run_keys},
+    }
     if as_json:
         print(json.dumps(doc, indent=2))
         return
-    run = doc["run"]
+    run = full["run"]
     print(
         f"simulated {run['simulated_time_s']:.3f} s in {run['wall_time_s']:.2f} s "
         f"(dt {run['dt_s']:g} s, {run['n_rail_modes']} rail modes, rail {run['rail_length_m']:g} m,"

@@ -286,9 +286,7 @@ class TrackMatrices:
     def contact_row(self, x: float, rail: int) -> np.ndarray:
         """Row vector g with rail deflection z(x) = g @ u."""
         g = np.zeros(self.size)
-        k = self.n_modes
         g[self.rail_q_slice(rail)] = self.rail.shape_scale * np.sin(self.rail.a * x)
-        _ = k
         return g
 
 
@@ -316,7 +314,6 @@ def track_matrices(track: Track, n_modes: int | None = None) -> TrackMatrices:
     cc = np.zeros((n, n))
     for r in range(2):
         q = slice(2 * k * r, 2 * k * r + k)
-        w = slice(2 * k * r + k, 2 * k * r + 2 * k)
         iq = np.arange(2 * k * r, 2 * k * r + k)
         iw = iq + k
         kk[iq, iq] += rail.k_qq
@@ -329,7 +326,6 @@ def track_matrices(track: Track, n_modes: int | None = None) -> TrackMatrices:
         g = zp.T @ zp
         kk[q, q] += track.pad_stiffness * g
         cc[q, q] += track.pad_damping * g
-        _ = w
         if slab is not None:
             b = np.zeros((px.size, n_slab))
             for s in range(px.size):

@@ -102,3 +102,35 @@ def test_simulate_command_errors():
     assert out.exit_code == 2 and "track.bogus" in out.output
     out = runner.invoke(cli, ["simulate", "--speed-kmh", "300", "--order", "20"])
     assert out.exit_code == 2 and "--amplitude-mm" in out.output
+
+
+def test_simulate_command_json_keys_are_the_issues():
+    from app.cli import cli
+
+    args = ["simulate", "--speed-kmh", "200", "--revolutions", "0.5"]
+    args += [
+        "--set",
+        "track.rail_length=32",
+        "--set",
+        "track.rail_max_mode_frequency=1500",
+        "--json",
+    ]
+    out = CliRunner().invoke(cli, args)
+    assert out.exit_code == 0, out.output
+    doc = json.loads(out.stdout)
+    assert set(doc) == {"wheels", "run"} and len(doc["wheels"]) == 8
+    assert set(doc["wheels"][0]) == {
+        "wheelset",
+        "side",
+        "max_contact_force_kn",
+        "min_contact_force_kn",
+        "contact_loss_fraction",
+        "dominant_frequencies_hz",
+    }
+    assert set(doc["run"]) == {
+        "wall_time_s",
+        "dt_s",
+        "n_rail_modes",
+        "rail_length_m",
+        "simulated_time_s",
+    }
