@@ -38,7 +38,6 @@ out by fitting them outside the dip only.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
-from functools import lru_cache
 
 import numpy as np
 
@@ -102,19 +101,6 @@ def chord_depth_mm(length_mm: float, radius_mm: float) -> float:
     return radius_mm - np.sqrt(radius_mm**2 - length_mm**2 / 4.0)
 
 
-@lru_cache(maxsize=8)
-def _design(n: int, order: int) -> np.ndarray:
-    """[1, cos kθ, sin kθ] for k = 1 … order at θ_j = 2πj/n: shape (n, 2·order + 1)."""
-    theta = 2 * np.pi * np.arange(n) / n
-    k = np.arange(1, order + 1)
-    a = np.empty((n, 2 * order + 1))
-    a[:, 0] = 1.0
-    a[:, 1 : order + 1] = np.cos(np.outer(theta, k))
-    a[:, order + 1 :] = np.sin(np.outer(theta, k))
-    a.setflags(write=False)
-    return a
-
-
 def polygon_lines(
     spec: np.ndarray,
     n: int,
@@ -152,9 +138,10 @@ def polygon_lines(
         return np.zeros(0, dtype=int)
     amp = 2.0 * np.abs(spec[: hi + half_window + 1]) / n
     ks = np.arange(low_order + 1, hi + 1)
-    lo_j = np.maximum(ks - half_window, 1)
-    windows = [amp[a : b + 1] for a, b in zip(lo_j, ks + half_window, strict=True)]
-    cont = np.array([np.median(w) for w in windows])
+    if low_order + 1 - half_window < 1:
+        raise ValueError("low_order must be at least half_window")
+    windows = np.lib.stride_tricks.sliding_window_view(amp, 2 * half_window + 1)
+    cont = np.partition(windows[ks - half_window], half_window, axis=1)[:, half_window]
     a_k = amp[ks]
     ok = (a_k >= min_amplitude_um) & (a_k >= ratio * cont)
     lines = ks[ok]
@@ -179,9 +166,8 @@ def _fourier_baseline(
         out[0] = spec[0]
         out[orders] = spec[orders]
         return np.fft.irfft(out, n)
-    top = int(orders[-1])
-    cols = np.concatenate(([0], orders, top + orders))
-    am = _design(n, top)[mask][:, cols]
+    ph = np.outer(2 * np.pi / n * np.flatnonzero(mask), orders)
+    am = np.concatenate((np.ones((ph.shape[0], 1)), np.cos(ph), np.sin(ph)), axis=1)
     g = -(am.T @ am)
     g[np.diag_indices_from(g)] += np.concatenate(([float(n)], np.full(2 * k, n / 2.0)))
     s = spec[orders]
@@ -195,15 +181,13 @@ def _fourier_baseline(
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     """Circular runs of True as (start, length)."""
     n = mask.shape[0]
-    if mask.all():
-        return [(0, n)]
-    if not mask.any():
-        return []
-    shift = int(np.flatnonzero(~mask)[0])
-    m = np.roll(mask, -shift)
-    d = np.diff(np.concatenate(([0], m.astype(np.int8), [0])))
-    starts, ends = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
-    return [((s + shift) % n, e - s) for s, e in zip(starts, ends, strict=True)]
+    edges = np.flatnonzero(mask != np.roll(mask, 1))  # starts and ends, alternating
+    if edges.size == 0:
+        return [(0, n)] if mask[0] else []
+    if not mask[edges[0]]:
+        edges = np.roll(edges, -1)  # begin with a start
+    starts, ends = edges[0::2], edges[1::2]
+    return [(int(s), int((e - s) % n)) for s, e in zip(starts, ends, strict=True)]
 
 
 def _dip_mask(resid: np.ndarray, thr: float, support_fraction: float = 0.25) -> np.ndarray | None:
@@ -297,18 +281,16 @@ def detect_flats(
     previous = None
     for _ in range(iterations):
         mask = _dip_mask(resid, thr)
-        if mask is None:
-            break
-        if previous is not None and np.array_equal(mask, previous):
-            break  # converged
-        if 2 * int(mask.sum()) > n:
-            break  # dips over half the circle: no baseline to fit outside them
-        previous = mask
-        resid = r - _fourier_baseline(r, spec, orders, mask)
+        if mask is None or 2 * int(mask.sum()) > n:
+            break  # no dip left, or dips over half the circle: nothing to fit outside them
         # the lines again, on the spectrum without the dips (the residual inside the mask is
         # the dips' estimate): a flat's continuum no longer hides a weaker polygon order
         clean = spec - np.fft.rfft(np.where(mask, resid, 0.0))
         lines = polygon_lines(clean, n, low_order=low, **line_opts)
+        state = (mask, lines)
+        if previous is not None and all(map(np.array_equal, state, previous)):
+            break  # converged
+        previous = state
         orders = np.concatenate((np.arange(1, low + 1), lines)).astype(int)
         resid = r - _fourier_baseline(r, spec, orders, mask)
     flats = []
