@@ -163,3 +163,25 @@ def test_unstable_time_step_is_refused(short_scenario):
     sc = short_scenario.with_overrides({"track.rail_max_mode_frequency": 20000.0})
     with pytest.raises(InvalidParameter, match=r"numerics\.dt"):
         simulate(sc, None, speed_kmh=V_KMH, revolutions=0.5)
+
+
+def test_numpy_reference_runs_without_numba_jit(tmp_path):
+    # The reference path imports and runs with NUMBA_DISABLE_JIT=1 (subprocess, ~40 steps).
+    import os
+    import subprocess
+    import sys
+
+    code = (
+        "from wheelpoly_core.sim import Scenario, simulate\n"
+        "s = Scenario().with_overrides({'track.rail_length': 30.0,"
+        " 'track.rail_max_mode_frequency': 800.0})\n"
+        "r = simulate(s, None, speed_kmh=300.0, revolutions=0.03, kernel='numpy')\n"
+        "print(r.metadata['kernel'], r.metadata['n_steps'], round(r.max_contact_force[0]))\n"
+    )
+    env = dict(os.environ, NUMBA_DISABLE_JIT="1")
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300
+    )
+    assert out.returncode == 0, out.stderr
+    kernel, n_steps, p_max = out.stdout.split()
+    assert kernel == "numpy" and int(n_steps) > 30 and 59_000 < int(p_max) < 61_000
