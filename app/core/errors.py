@@ -59,8 +59,12 @@ def problem_response(p: Problem) -> JSONResponse:
     return JSONResponse(body, status_code=p.status, media_type=PROBLEM_JSON, headers=p.headers)
 
 
+_TAGS = {"float", "int", "str", "bool", "list", "dict", "none"}
+
+
 def _loc_to_field(loc: tuple | list) -> str:
-    parts = [str(x) for x in loc]
+    # drop pydantic's union-member tags such as "list[float]", "float", "function-after[...]"
+    parts = [str(x) for x in loc if not (isinstance(x, str) and ("[" in x or x in _TAGS))]
     if parts and parts[0] in {"body", "query", "path", "header", "cookie", "form"}:
         parts = parts[1:]
     return ".".join(parts) or "body"

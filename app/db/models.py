@@ -136,8 +136,8 @@ class AxleboxRecording(Base):
     device_metadata: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
     analysis: Mapped[dict[str, Any]] = mapped_column(JSON)
     # key figures [g]
-    rms_max_g: Mapped[float | None] = mapped_column(Float, index=True)
-    rms_p99_85_g: Mapped[float | None] = mapped_column(Float)
+    rms_max_g: Mapped[float | None] = mapped_column(Float)
+    rms_p99_85_g: Mapped[float | None] = mapped_column(Float, index=True)
     rms_mean_g: Mapped[float | None] = mapped_column(Float)
     created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
 

@@ -20,6 +20,9 @@ from app.db.models import (
     WheelHealth,
 )
 
+#: Largest id a column holds (32-bit INTEGER on PostgreSQL); larger ids name nothing.
+MAX_ID = 2**31 - 1
+
 TRAINSET_RE = re.compile(r"^[A-Za-z0-9_-]{1,40}$")
 _KEY_RE = re.compile(
     r"^(?P<t>[A-Za-z0-9_-]{1,40})[./](?P<c>\d{1,3})[./](?P<a>\d{1,3})[./](?P<s>[LR])$"
@@ -121,6 +124,8 @@ def last_reprofiling(
 
 
 def get_profile(session: Session, profile_id: int) -> Profile | None:
+    if not 1 <= profile_id <= MAX_ID:
+        return None
     return session.get(Profile, profile_id)
 
 
@@ -165,6 +170,8 @@ def profile_samples(profile: Profile):
 
 
 def get_recording(session: Session, recording_id: int) -> AxleboxRecording | None:
+    if not 1 <= recording_id <= MAX_ID:
+        return None
     return session.get(AxleboxRecording, recording_id)
 
 

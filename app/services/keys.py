@@ -33,6 +33,8 @@ def list_keys(session: Session) -> list[ApiKey]:
 
 
 def revoke_key(session: Session, key_id: int) -> ApiKey | None:
+    if not 1 <= key_id <= 2**31 - 1:
+        return None
     key = session.get(ApiKey, key_id)
     if key is None:
         return None

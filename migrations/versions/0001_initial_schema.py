@@ -2,7 +2,7 @@
 
 Revision ID: 0001
 Revises: 
-Create Date: 2026-12-13 20:01:44.861580
+Create Date: 2026-12-13
 """
 
 from __future__ import annotations
@@ -75,7 +75,7 @@ def upgrade() -> None:
     )
     with op.batch_alter_table('axlebox_recording', schema=None) as batch_op:
         batch_op.create_index(batch_op.f('ix_axlebox_recording_mileage_km'), ['mileage_km'], unique=False)
-        batch_op.create_index(batch_op.f('ix_axlebox_recording_rms_max_g'), ['rms_max_g'], unique=False)
+        batch_op.create_index(batch_op.f('ix_axlebox_recording_rms_p99_85_g'), ['rms_p99_85_g'], unique=False)
         batch_op.create_index(batch_op.f('ix_axlebox_recording_wheel_id'), ['wheel_id', 'recorded_at'], unique=False)
 
     op.create_table('forecast_job',
@@ -206,7 +206,7 @@ def downgrade() -> None:
     op.drop_table('forecast_job')
     with op.batch_alter_table('axlebox_recording', schema=None) as batch_op:
         batch_op.drop_index(batch_op.f('ix_axlebox_recording_wheel_id'))
-        batch_op.drop_index(batch_op.f('ix_axlebox_recording_rms_max_g'))
+        batch_op.drop_index(batch_op.f('ix_axlebox_recording_rms_p99_85_g'))
         batch_op.drop_index(batch_op.f('ix_axlebox_recording_mileage_km'))
 
     op.drop_table('axlebox_recording')

@@ -103,7 +103,7 @@ JSON_CASES = {
     "samples not numbers": (b'{"trainset": "T1", "car": 1, "axle": 1, "side": "L", '
                             b'"measured_at": "2026-12-01T00:00:00Z", "mileage_km": 1, '
                             b'"position_mm": [0, 1], "radius_deviation_um": ["a", "b"]}', 422,
-                            "radius_deviation_um.list[float].0"),
+                            "radius_deviation_um.0"),
     "side wrong": (b'{"trainset": "T1", "car": 1, "axle": 1, "side": "M", '
                    b'"measured_at": "2026-12-01T00:00:00Z", "mileage_km": 1, '
                    b'"position_mm": [0], "radius_deviation_um": [0]}', 422, "side"),

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Request
+from typing import Annotated
+
+from fastapi import APIRouter, Path, Request
 
 from app.api.deps import Admin, SessionDep
 from app.core.errors import Problem, field_error
@@ -37,7 +39,9 @@ def create_key(body: KeyIn, session: SessionDep):
 
 
 @router.delete("/{key_id}", response_model=KeyOut, dependencies=[Admin])
-def revoke_key(key_id: int, session: SessionDep, request: Request):
+def revoke_key(
+    key_id: Annotated[int, Path(ge=1, le=2**31 - 1)], session: SessionDep, request: Request
+):
     key = key_service.revoke_key(session, key_id)
     if key is None:
         raise Problem(404, f"no key {key_id}", errors=[field_error("key_id", "unknown")])

@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import io
 import json
-from typing import Any
+from typing import Annotated, Any
 
-from fastapi import APIRouter, Request, Response
+from fastapi import APIRouter, Path, Request, Response
 from fastapi.concurrency import run_in_threadpool
 from fastapi.exceptions import RequestValidationError
 from pydantic import BaseModel, ValidationError
@@ -34,6 +34,8 @@ from app.schemas.measurements import (
 from app.services import ingest
 
 router = APIRouter(tags=["measurements"], responses=PROBLEM_RESPONSES)
+
+IdPath = Annotated[int, Path(ge=1, le=repo.MAX_ID)]
 
 _POSITION_PROPS = {
     "trainset": {"type": "string", "pattern": r"^[A-Za-z0-9_-]{1,40}$"},
@@ -348,7 +350,7 @@ async def upload_recording(
 
 
 @router.get("/profiles/{profile_id}", response_model=ProfileOut, dependencies=[Reader])
-def get_profile(profile_id: int, session: SessionDep):
+def get_profile(profile_id: IdPath, session: SessionDep):
     p = repo.get_profile(session, profile_id)
     if p is None:
         raise Problem(
@@ -360,7 +362,7 @@ def get_profile(profile_id: int, session: SessionDep):
 @router.get(
     "/axlebox-recordings/{recording_id}", response_model=RecordingOut, dependencies=[Reader]
 )
-def get_recording(recording_id: int, session: SessionDep):
+def get_recording(recording_id: IdPath, session: SessionDep):
     r = repo.get_recording(session, recording_id)
     if r is None:
         raise Problem(
