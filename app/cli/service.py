@@ -95,10 +95,16 @@ def serve(
     if workers == 1:
         uvicorn.run(app, host=host, port=port, log_level="info")
         return
-    # several processes: each builds its app from the environment (same settings)
+    # several processes: migrate once here (concurrent first migrations would race), then
+    # each worker builds its app from the environment (same settings, no migration)
     app.state.engine.dispose()
+    if settings.migrate_on_startup:
+        from app.db.migrate import upgrade
+
+        upgrade(settings.effective_database_url)
     os.environ["WHEELPOLY_DATA_DIR"] = str(settings.data_dir)
     os.environ["WHEELPOLY_DATABASE_URL"] = settings.effective_database_url
+    os.environ["WHEELPOLY_MIGRATE_ON_STARTUP"] = "0"
     uvicorn.run("app.main:create_app", factory=True, host=host, port=port, workers=workers,
                 log_level="info")  # fmt: skip
 
