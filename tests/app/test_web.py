@@ -166,6 +166,10 @@ def test_dashboard_in_headless_chromium(live_server, app, settings, tmp_path):
                 'tr[data-key="CR400-0101/7/3/R"]', "data-status"
             )
             assert statuses["CR400-0101/7/3/R"] == "alarm"  # a 32 dB order-19 polygon
+            # sorting by status puts the alarms first
+            page.click('th[data-sort="status"]')
+            first = page.locator("#fleet-table tbody tr").first.get_attribute("data-status")
+            assert first == "alarm"
             # filtering by status asks the API again and shows only the alarms
             page.select_option("#filter-status", "alarm")
             page.wait_for_function(

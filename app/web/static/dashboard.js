@@ -149,8 +149,39 @@
       return API + "/fleet/health" + (s ? "?" + s : "");
     }
 
+    // Sorting: by wheel position (the API's order), worst status first, or latest change first.
+    var SEVERITY = { alarm: 0, watch: 1, ok: 2, unknown: 3 };
+    var sortKey = params.get("sort") || "wheel";
+    var lastBody = null;
+    function sorted(wheels) {
+      var out = wheels.slice();
+      if (sortKey === "status") {
+        out.sort(function (a, b) {
+          return (SEVERITY[a.status] - SEVERITY[b.status]) ||
+            wheelKey(a).localeCompare(wheelKey(b));
+        });
+      } else if (sortKey === "updated") {
+        out.sort(function (a, b) {
+          return String(b.updated_at || "").localeCompare(String(a.updated_at || ""));
+        });
+      }
+      return out;
+    }
+    document.querySelectorAll("#fleet-table th[data-sort]").forEach(function (th) {
+      th.classList.add("sortable");
+      th.title = "sort by " + th.getAttribute("data-sort");
+      th.addEventListener("click", function () {
+        sortKey = th.getAttribute("data-sort");
+        if (lastBody) render(lastBody);
+      });
+    });
+
     function render(body) {
-      var wheels = items(body, "wheels");
+      lastBody = body;
+      document.querySelectorAll("#fleet-table th[data-sort]").forEach(function (th) {
+        th.classList.toggle("sorted", th.getAttribute("data-sort") === sortKey);
+      });
+      var wheels = sorted(items(body, "wheels"));
       var tbody = document.querySelector("#fleet-table tbody");
       var rows = wheels.map(function (w) {
         var pos = position(w);
