@@ -52,9 +52,9 @@ def accelerations(
     X, V, t, A, P, zr, zw_buf,
     K, kqq, kww, kqw, cq, shape_scale, a1,
     zp, php, pseg, kp, cp, n_seg, ns, slab_w2, slab_c,
-    nv, inv_mass, kv, cv, fg, bc,
+    nv, inv_mass, v_ptr, v_idx, kv, cv, fg, bc,
     c_h, wheel_x0, speed, radius, rough, theta0, irr, irr_dx,
-    u_buf, fv_buf, cheb,
+    u_buf, fv_buf,
 ):  # fmt: skip
     """A = f(X, V, t); also fills the contact forces P (8,) and rail deflections zr (8,)."""
     n_pad = zp.shape[0]
@@ -153,41 +153,118 @@ def accelerations(
     # vehicle linear forces
     for i in range(nv):
         acc = fg[i]
-        for j in range(nv):
-            acc -= kv[i, j] * X[veh0 + j] + cv[i, j] * V[veh0 + j]
+        for p in range(v_ptr[i], v_ptr[i + 1]):
+            j = veh0 + v_idx[p]
+            acc -= kv[p] * X[j] + cv[p] * V[j]
         fv_buf[i] = acc
-    # contact: rail shapes at the 8 wheels by 8 interleaved Chebyshev recurrences
+    # contact: rail shapes at the 8 wheels by 8 interleaved Chebyshev recurrences held in
+    # registers (wheels 0, 2, 4, 6 on rail 0; 1, 3, 5, 7 on rail 1)
     n_r = rough.shape[1]
     n_h = irr.shape[1]
-    sp = cheb[0]
-    sc = cheb[1]
-    c2 = cheb[2]
-    zacc = cheb[3]
-    for j in range(8):
-        th = a1 * (wheel_x0[j] + speed * t)
-        c2[j] = 2.0 * math.cos(th)
-        sp[j] = 0.0
-        sc[j] = math.sin(th)
-        zacc[j] = 0.0
     o1 = 2 * K
+    th0 = a1 * (wheel_x0[0] + speed * t)
+    c0 = 2.0 * math.cos(th0)
+    s0 = math.sin(th0)
+    p0 = 0.0
+    za0 = 0.0
+    th1 = a1 * (wheel_x0[1] + speed * t)
+    c1 = 2.0 * math.cos(th1)
+    s1 = math.sin(th1)
+    p1 = 0.0
+    za1 = 0.0
+    th2 = a1 * (wheel_x0[2] + speed * t)
+    c2 = 2.0 * math.cos(th2)
+    s2 = math.sin(th2)
+    p2 = 0.0
+    za2 = 0.0
+    th3 = a1 * (wheel_x0[3] + speed * t)
+    c3 = 2.0 * math.cos(th3)
+    s3 = math.sin(th3)
+    p3 = 0.0
+    za3 = 0.0
+    th4 = a1 * (wheel_x0[4] + speed * t)
+    c4 = 2.0 * math.cos(th4)
+    s4 = math.sin(th4)
+    p4 = 0.0
+    za4 = 0.0
+    th5 = a1 * (wheel_x0[5] + speed * t)
+    c5 = 2.0 * math.cos(th5)
+    s5 = math.sin(th5)
+    p5 = 0.0
+    za5 = 0.0
+    th6 = a1 * (wheel_x0[6] + speed * t)
+    c6 = 2.0 * math.cos(th6)
+    s6 = math.sin(th6)
+    p6 = 0.0
+    za6 = 0.0
+    th7 = a1 * (wheel_x0[7] + speed * t)
+    c7 = 2.0 * math.cos(th7)
+    s7 = math.sin(th7)
+    p7 = 0.0
+    za7 = 0.0
     for k in range(K):
         q0 = X[k]
         q1 = X[o1 + k]
-        for j in range(8):
-            zk = shape_scale * sc[j]
-            zw_buf[k, j] = zk
-            if j % 2 == 0:
-                zacc[j] += zk * q0
-            else:
-                zacc[j] += zk * q1
-            sn = c2[j] * sc[j] - sp[j]
-            sp[j] = sc[j]
-            sc[j] = sn
+        zk0 = shape_scale * s0
+        zk1 = shape_scale * s1
+        zk2 = shape_scale * s2
+        zk3 = shape_scale * s3
+        zk4 = shape_scale * s4
+        zk5 = shape_scale * s5
+        zk6 = shape_scale * s6
+        zk7 = shape_scale * s7
+        zw_buf[k, 0] = zk0
+        zw_buf[k, 1] = zk1
+        zw_buf[k, 2] = zk2
+        zw_buf[k, 3] = zk3
+        zw_buf[k, 4] = zk4
+        zw_buf[k, 5] = zk5
+        zw_buf[k, 6] = zk6
+        zw_buf[k, 7] = zk7
+        za0 += zk0 * q0
+        za1 += zk1 * q1
+        za2 += zk2 * q0
+        za3 += zk3 * q1
+        za4 += zk4 * q0
+        za5 += zk5 * q1
+        za6 += zk6 * q0
+        za7 += zk7 * q1
+        n0 = c0 * s0 - p0
+        p0 = s0
+        s0 = n0
+        n1 = c1 * s1 - p1
+        p1 = s1
+        s1 = n1
+        n2 = c2 * s2 - p2
+        p2 = s2
+        s2 = n2
+        n3 = c3 * s3 - p3
+        p3 = s3
+        s3 = n3
+        n4 = c4 * s4 - p4
+        p4 = s4
+        s4 = n4
+        n5 = c5 * s5 - p5
+        p5 = s5
+        s5 = n5
+        n6 = c6 * s6 - p6
+        p6 = s6
+        s6 = n6
+        n7 = c7 * s7 - p7
+        p7 = s7
+        s7 = n7
+    zr[0] = za0
+    zr[1] = za1
+    zr[2] = za2
+    zr[3] = za3
+    zr[4] = za4
+    zr[5] = za5
+    zr[6] = za6
+    zr[7] = za7
     for j in range(8):
         r = j % 2
         x = wheel_x0[j] + speed * t
-        z_r = zacc[j]
-        zr[j] = z_r
+        z_r = zr[j]
         z_w = 0.0
         for i in range(nv):
             z_w += bc[j, i] * X[veh0 + i]
@@ -233,7 +310,7 @@ def run(
     X, V, n_steps, dt, psi, phi, decim,
     K, kqq, kww, kqw, cq, shape_scale, a1,
     zp, php, pseg, kp, cp, n_seg, ns, slab_w2, slab_c,
-    nv, inv_mass, kv, cv, fg, bc, bb,
+    nv, inv_mass, v_ptr, v_idx, kv, cv, fg, bc, bb,
     c_h, wheel_x0, speed, radius, rough, theta0, irr, irr_dx,
     out_force, out_box, out_angle, out_rail, p_max, p_min, loss_steps, loss_events,
 ):  # fmt: skip
@@ -246,15 +323,14 @@ def run(
     P = np.zeros(8)
     zr = np.zeros(8)
     zw_buf = np.zeros((K, 8))
-    cheb = np.zeros((4, 8))
     u_buf = np.zeros((4, K))
     fv_buf = np.zeros(nv)
     in_loss = np.zeros(8, dtype=np.bool_)
     accelerations(
         X, V, 0.0, A, P, zr, zw_buf, K, kqq, kww, kqw, cq, shape_scale, a1,
         zp, php, pseg, kp, cp, n_seg, ns, slab_w2, slab_c,
-        nv, inv_mass, kv, cv, fg, bc, c_h, wheel_x0, speed, radius, rough, theta0, irr, irr_dx,
-        u_buf, fv_buf, cheb,
+        nv, inv_mass, v_ptr, v_idx, kv, cv, fg, bc,
+        c_h, wheel_x0, speed, radius, rough, theta0, irr, irr_dx, u_buf, fv_buf,
     )  # fmt: skip
     i_out = 0
     dt2 = dt * dt
@@ -299,7 +375,7 @@ def run(
         accelerations(
             X, V, (step + 1) * dt, A, P, zr, zw_buf, K, kqq, kww, kqw, cq, shape_scale, a1,
             zp, php, pseg, kp, cp, n_seg, ns, slab_w2, slab_c,
-            nv, inv_mass, kv, cv, fg, bc, c_h, wheel_x0, speed, radius, rough, theta0, irr,
-            irr_dx, u_buf, fv_buf, cheb,
+            nv, inv_mass, v_ptr, v_idx, kv, cv, fg, bc,
+            c_h, wheel_x0, speed, radius, rough, theta0, irr, irr_dx, u_buf, fv_buf,
         )  # fmt: skip
     return i_out

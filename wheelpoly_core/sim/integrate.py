@@ -98,6 +98,7 @@ class CoupledSystem:
             "inv_mass": 1.0 / ve.mass,
             "kv": np.ascontiguousarray(ve.K),
             "cv": np.ascontiguousarray(ve.C),
+            **_csr(ve.K, ve.C),
             "fg": ve.gravity_force,
             "bc": np.ascontiguousarray(ve.B_contact),
             "bb": np.ascontiguousarray(ve.B_box),
@@ -150,6 +151,20 @@ class CoupledSystem:
             h = np.interp(x[j], xi, irr.height[j % 2], left=0.0, right=0.0)
             c[j] = r + h
         return f, c
+
+
+def _csr(k: np.ndarray, c: np.ndarray) -> dict:
+    """Compressed rows of the vehicle K and C over their common sparsity pattern."""
+    mask = (k != 0) | (c != 0)
+    rows, cols = np.nonzero(mask)
+    ptr = np.zeros(k.shape[0] + 1, dtype=np.int64)
+    np.add.at(ptr, rows + 1, 1)
+    return {
+        "v_ptr": np.cumsum(ptr),
+        "v_idx": cols.astype(np.int64),
+        "kv_val": np.ascontiguousarray(k[rows, cols]),
+        "cv_val": np.ascontiguousarray(c[rows, cols]),
+    }
 
 
 def build_system(
@@ -315,7 +330,7 @@ def run_compiled(system: CoupledSystem, X: np.ndarray, V: np.ndarray, n_steps: i
     order = [
         "K", "kqq", "kww", "kqw", "cq", "shape_scale", "a1",
         "zp", "php", "pseg", "kp", "cp", "n_seg", "ns", "slab_w2", "slab_c",
-        "nv", "inv_mass", "kv", "cv", "fg", "bc", "bb",
+        "nv", "inv_mass", "v_ptr", "v_idx", "kv_val", "cv_val", "fg", "bc", "bb",
         "c_h", "wheel_x0", "speed", "radius", "rough", "theta0", "irr", "irr_dx",
     ]  # fmt: skip
     args = [ka[k] for k in order]
