@@ -137,11 +137,14 @@ def polygon_lines(
     if hi <= low_order:
         return np.zeros(0, dtype=int)
     amp = 2.0 * np.abs(spec[: hi + half_window + 1]) / n
+    width = 2 * half_window + 1
+    if amp.shape[0] < width + 1:
+        return np.zeros(0, dtype=int)
     ks = np.arange(low_order + 1, hi + 1)
-    if low_order + 1 - half_window < 1:
-        raise ValueError("low_order must be at least half_window")
-    windows = np.lib.stride_tricks.sliding_window_view(amp, 2 * half_window + 1)
-    cont = np.partition(windows[ks - half_window], half_window, axis=1)[:, half_window]
+    # window of orders k ± half_window, shifted to stay within 1 … len(amp) − 1 (no mean)
+    first = np.clip(ks - half_window, 1, amp.shape[0] - width)
+    windows = np.lib.stride_tricks.sliding_window_view(amp, width)
+    cont = np.partition(windows[first], half_window, axis=1)[:, half_window]
     a_k = amp[ks]
     ok = (a_k >= min_amplitude_um) & (a_k >= ratio * cont)
     lines = ks[ok]
