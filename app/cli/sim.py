@@ -43,17 +43,17 @@ def load_scenario(scenario_path: Path | None, sets: list[str] | None):
 
 @cli.command("simulate")
 def simulate_cmd(
-    speed_kmh: Annotated[float, typer.Option("--speed-kmh", help="Running speed [km/h].")],
+    speed_kmh: Annotated[float, typer.Option("--speed-kmh", help="Running speed (km/h).")],
     order: Annotated[
         int | None, typer.Option("--order", help="Polygon order N of the wheel roughness.")
     ] = None,
     amplitude_mm: Annotated[
         float | None,
-        typer.Option("--amplitude-mm", help="Radius-deviation amplitude of that order [mm]."),
+        typer.Option("--amplitude-mm", help="Radius-deviation amplitude of that order (mm)."),
     ] = None,
     flat_length_mm: Annotated[
         float | None,
-        typer.Option("--flat-length-mm", help="Add a haversine flat of this length [mm]."),
+        typer.Option("--flat-length-mm", help="Add a haversine flat of this length (mm)."),
     ] = None,
     revolutions: Annotated[
         float, typer.Option("--revolutions", help="Simulated wheel revolutions.")
