@@ -38,6 +38,7 @@ out by fitting them outside the dip only.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -101,6 +102,19 @@ def chord_depth_mm(length_mm: float, radius_mm: float) -> float:
     return radius_mm - np.sqrt(radius_mm**2 - length_mm**2 / 4.0)
 
 
+@lru_cache(maxsize=16)
+def _line_windows(low: int, hi: int, half_window: int, size: int) -> tuple[np.ndarray, np.ndarray]:
+    """Orders low+1 … hi and, per order, the indices of its continuum window k ± half_window
+    (shifted to stay within 1 … size − 1, leaving out the mean)."""
+    ks = np.arange(low + 1, hi + 1)
+    width = 2 * half_window + 1
+    first = np.clip(ks - half_window, 1, size - width)
+    windows = first[:, None] + np.arange(width)
+    ks.setflags(write=False)
+    windows.setflags(write=False)
+    return ks, windows
+
+
 def polygon_lines(
     spec: np.ndarray,
     n: int,
@@ -140,11 +154,8 @@ def polygon_lines(
     width = 2 * half_window + 1
     if amp.shape[0] < width + 1:
         return np.zeros(0, dtype=int)
-    ks = np.arange(low_order + 1, hi + 1)
-    # window of orders k ± half_window, shifted to stay within 1 … len(amp) − 1 (no mean)
-    first = np.clip(ks - half_window, 1, amp.shape[0] - width)
-    windows = np.lib.stride_tricks.sliding_window_view(amp, width)
-    cont = np.partition(windows[first], half_window, axis=1)[:, half_window]
+    ks, windows = _line_windows(low_order, hi, half_window, amp.shape[0])
+    cont = np.partition(amp[windows], half_window, axis=1)[:, half_window]
     a_k = amp[ks]
     ok = (a_k >= min_amplitude_um) & (a_k >= ratio * cont)
     lines = ks[ok]
@@ -193,6 +204,20 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return [(int(s), int((e - s) % n)) for s, e in zip(starts, ends, strict=True)]
 
 
+def _extent(resid: np.ndarray, i: int, level: float, step: int, chunk: int = 64) -> int:
+    """Number of consecutive samples after *i* in direction *step* (±1, circular) below
+    *level*."""
+    n = resid.shape[0]
+    done = 0
+    while done < n:
+        idx = (i + step * (done + 1 + np.arange(chunk))) % n
+        above = resid[idx] >= level
+        if above.any():
+            return min(done + int(np.argmax(above)), n)
+        done += chunk
+    return n
+
+
 def _dip_mask(resid: np.ndarray, thr: float, support_fraction: float = 0.25) -> np.ndarray | None:
     """Samples left out of the baseline fit: the support of every candidate dip.
 
@@ -212,12 +237,8 @@ def _dip_mask(resid: np.ndarray, thr: float, support_fraction: float = 0.25) -> 
         idx = np.arange(s, s + ln) % n
         i_min = int(idx[np.argmin(resid[idx])])
         level = support_fraction * float(resid[i_min])
-        left = 0
-        while left < n and resid[(i_min - left - 1) % n] < level:
-            left += 1
-        right = 0
-        while right < n and resid[(i_min + right + 1) % n] < level:
-            right += 1
+        left = _extent(resid, i_min, level, -1)
+        right = _extent(resid, i_min, level, 1)
         length = (left + right + 1) / shape
         centre = i_min + (right - left) / 2.0
         half = 0.55 * length + 3.0
