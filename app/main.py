@@ -53,6 +53,46 @@ async def lifespan(app: FastAPI):
         app.state.engine.dispose()
 
 
+def _docs(app: FastAPI) -> None:
+    """``/docs`` (Swagger UI) and ``/redoc`` with their assets served by the app itself (the
+    machines here have no internet; the assets come from the ``fastapi-offline`` package),
+    falling back to FastAPI's CDN pages when that package is missing."""
+    from fastapi.openapi.docs import get_redoc_html, get_swagger_ui_html
+    from fastapi.responses import HTMLResponse
+
+    spec = importlib.util.find_spec("fastapi_offline")
+    static = None
+    if spec is not None and spec.origin:
+        from pathlib import Path
+
+        candidate = Path(spec.origin).parent / "static"
+        static = candidate if (candidate / "swagger-ui-bundle.js").is_file() else None
+    if static is not None:
+        from fastapi.staticfiles import StaticFiles
+
+        app.mount("/docs/static", StaticFiles(directory=static), name="docs-static")
+        assets = {
+            "swagger_js_url": "/docs/static/swagger-ui-bundle.js",
+            "swagger_css_url": "/docs/static/swagger-ui.css",
+            "swagger_favicon_url": "/docs/static/favicon.png",
+        }
+        redoc = {
+            "redoc_js_url": "/docs/static/redoc.standalone.js",
+            "redoc_favicon_url": "/docs/static/favicon.png",
+            "with_google_fonts": False,
+        }
+    else:  # pragma: no cover - depends on the environment
+        assets, redoc = {}, {}
+
+    @app.get("/docs", include_in_schema=False)
+    async def swagger_ui() -> HTMLResponse:
+        return get_swagger_ui_html(openapi_url=app.openapi_url, title="wheelpoly API", **assets)
+
+    @app.get("/redoc", include_in_schema=False)
+    async def redoc_page() -> HTMLResponse:
+        return get_redoc_html(openapi_url=app.openapi_url, title="wheelpoly API", **redoc)
+
+
 def create_app(settings: Settings | None = None) -> FastAPI:
     """Build the application for *settings* (default: from the environment)."""
     settings = settings or get_settings()
@@ -68,6 +108,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         "<key>`; roles reader < uploader < planner < admin. Errors are RFC 9457 problem "
         "details. Wheel keys in paths use dots: `CR400-0101.1.4.L`.",
         lifespan=lifespan,
+        docs_url=None,
+        redoc_url=None,
     )
     app.state.settings = settings
     app.state.engine = make_engine(url)
@@ -77,6 +119,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.metrics = Metrics()
 
     install_handlers(app)
+    _docs(app)
     app.include_router(ops.router)
     app.include_router(api_router)
     for name in OPTIONAL_ROUTERS:

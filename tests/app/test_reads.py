@@ -193,7 +193,12 @@ def test_ops_endpoints(client):
     m = client.get("/metrics")
     assert m.status_code == 200
     assert 'wheelpoly_http_requests_total{method="GET",route="/healthz",status="200"}' in m.text
-    assert client.get("/docs").status_code == 200
+    docs = client.get("/docs")
+    assert docs.status_code == 200
+    # served by the app itself: no CDN (the machines here have no internet)
+    assert "/docs/static/swagger-ui-bundle.js" in docs.text and "cdn." not in docs.text
+    assert client.get("/docs/static/swagger-ui-bundle.js").status_code == 200
+    assert "cdn." not in client.get("/redoc").text
     spec = client.get("/openapi.json").json()
     assert "/api/v1/fleet/health" in spec["paths"]
 
