@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import time
 
-from prometheus_client import CollectorRegistry, Counter, Histogram
+from prometheus_client import CollectorRegistry, Counter, Gauge, Histogram
 
 from app.core.errors import PROBLEM_JSON, TYPE_BASE, Problem
 
@@ -109,6 +109,10 @@ class Metrics:
             buckets=(0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1, 2.5, 5, 10),
             registry=self.registry,
         )
+        self.wheels = Gauge(
+            "wheelpoly_wheels", "Wheels by health status (at the last scrape)", ["status"],
+            registry=self.registry,
+        )  # fmt: skip
         self.uploads = Counter(
             "wheelpoly_uploads_total",
             "Uploaded measurements",

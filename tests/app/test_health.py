@@ -156,3 +156,12 @@ def test_unknown_wheel_health_is_404(client, auth):
     r = client.get("/api/v1/wheels/CR400-9999.1.1.L/health", headers=auth("reader"))
     assert r.status_code == 404
     assert r.json()["errors"][0]["field"] == "key"
+
+
+def test_metrics_count_wheels_by_status(client, auth):
+    _profile(client, auth, 50.0)
+    _profile(client, auth, 5.0, side="R")
+    text = client.get("/metrics").text
+    assert 'wheelpoly_wheels{status="alarm"} 1.0' in text
+    assert 'wheelpoly_wheels{status="ok"} 1.0' in text
+    assert 'wheelpoly_uploads_total{created="true",kind="profile"} 2.0' in text

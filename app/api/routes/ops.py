@@ -41,7 +41,18 @@ async def readyz(request: Request) -> dict[str, str]:
 
 @router.get("/metrics", response_class=Response)
 async def metrics(request: Request) -> Response:
-    """Prometheus text exposition."""
+    """Prometheus text exposition (HTTP counters and latencies, uploads, wheels by status)."""
+    m = request.app.state.metrics
+    try:
+        snap = await request.app.state.health_cache.get()
+    except Exception:  # the database is down: still expose the HTTP metrics
+        snap = None
+    if snap is not None:
+        counts = dict.fromkeys(("ok", "watch", "alarm", "unknown"), 0)
+        for e in snap.ordered:
+            counts[e.status] += 1
+        for status, n in counts.items():
+            m.wheels.labels(status).set(n)
     return Response(
         generate_latest(request.app.state.metrics.registry), media_type=CONTENT_TYPE_LATEST
     )
