@@ -9,6 +9,8 @@ the p50/p99 latency:
 - ``GET /api/v1/wheels/{key}/health`` over the 64 wheels;
 - the two health reads again at a fixed offered rate (open loop, ``--rate``, default the
   500/s target), latency counted from when each request was due;
+- ``GET /api/v1/profiles/{id}/figures/order-spectrum|polar`` (16 clients, no ETag: the
+  polar figure re-runs the analysis on the stored samples);
 - ``POST /api/v1/profiles`` (multipart device ``.dat``, new samples each time, analysed and
   stored on upload).
 
@@ -217,6 +219,10 @@ async def scenarios(base: str, keys: dict, wheels: list[str], args) -> list[Resu
         r.raise_for_status()
         etag = r.headers.get("etag")
         n_wheels = len(r.json().get("wheels", []))
+        profile_ids = []
+        for key in wheels[:8]:
+            listed = await http.get(f"/api/v1/wheels/{key}/profiles", headers=reader)
+            profile_ids += [p["id"] for p in listed.json()]
     print(f"fleet health: {n_wheels} wheels, {len(r.content)} bytes, ETag {etag}")
 
     async def healthz(conn, i, rng):
@@ -256,6 +262,22 @@ async def scenarios(base: str, keys: dict, wheels: list[str], args) -> list[Resu
                     rate=args.rate,
                 )
             )
+
+    async def figure(conn, i, rng):
+        pid = rng.choice(profile_ids)
+        kind = rng.choice(("order-spectrum", "polar"))
+        return await conn.get(f"/api/v1/profiles/{pid}/figures/{kind}", reader)
+
+    results.append(
+        await run_load(
+            "GET profile figures (order-spectrum|polar)",
+            base,
+            figure,
+            clients=16,
+            total=min(args.requests, 600),
+            max_seconds=args.seconds,
+        )
+    )
 
     bodies = upload_bodies(args.uploads)
 
