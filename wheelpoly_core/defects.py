@@ -16,10 +16,13 @@ lines.  The baseline is therefore the periodic part of the profile:
    ``line_ratio`` (2) times the median amplitude of the orders k ± 10 (the local continuum);
    at most the ``max_lines`` (12) strongest are kept;
 2. the baseline is the least-squares Fourier series of orders 0 … ``baseline_order`` plus the
-   polygon lines, fitted to the samples *outside* candidate dips (each run below −threshold/2
-   that reaches −threshold, widened by half its length + 3 samples on each side), iterated up
-   to ``iterations`` times until the dip mask no longer changes (the first pass uses all
-   samples);
+   polygon lines, fitted to the samples *outside* the candidate dips.  A candidate is a run of
+   the residual below −threshold, with depth D_c; it is masked over its haversine-equivalent
+   length from the width w_¼ below −D_c/4, L_¼ = w_¼/(1 − arccos(½)/π) = 1.5·w_¼, widened by
+   10 % + 3 samples on each side.  After each fit the lines are searched again on the spectrum
+   with the dips taken out (X − FFT(residual inside the mask)), so a flat's continuum cannot
+   hide a polygon order; fit, mask and lines are iterated (up to ``iterations``, first pass
+   unmasked) until mask and lines no longer change;
 3. the residual r − baseline has a dip where it falls below −threshold, with
    threshold = max(``min_depth_um`` (50 µm), ``k_sigma``·σ_robust), σ_robust = 1.4826·MAD
    of the first (unmasked) residual;
@@ -28,11 +31,14 @@ lines.  The baseline is therefore the periodic part of the profile:
    haversine-equivalent L_f = w_f / (1 − arccos(1 − 2f)/π)  (= 2·w_0.5 for f = ½);
    the position is the midpoint of the two crossings.
 
-Harmonics up to ``baseline_order`` and polygon lines lie entirely in the baseline; whatever
-periodic content is left (orders above 20 that are neither a line nor above the threshold)
-stays below the 50 µm threshold, so polygonal profiles give no flats.  A flat's own spectrum
-is a continuum with no line, so it is not absorbed; its share of the fitted orders is taken
-out by fitting them outside the dip only.
+Harmonics up to ``baseline_order`` and the polygon lines lie entirely in the baseline; what
+periodic content is left (orders above 20 below 5 µm or below twice the local continuum)
+stays far below the 50 µm threshold, so polygonal profiles give no flats.  A flat's own
+spectrum is a continuum with no line (its main lobe spans ≈ 2C/L_f orders), so it is not
+absorbed; its share of the fitted orders is excluded by fitting them outside the dip only.
+The mask follows each dip's own depth, not the threshold, so it does not creep along the
+ripple next to a deep dip.  Limitation: a polygon order above ``polygon_max_order`` (60) or
+a band of more than ``max_lines`` (12) orders is only partly in the baseline.
 """
 
 from __future__ import annotations
