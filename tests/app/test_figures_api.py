@@ -240,3 +240,28 @@ def test_growth_of_a_wheel_without_measurements(app, client, settings, auth):
     fig = fig_of(client, "/api/v1/wheels/CR400-0101.2.1.L/figures/growth", auth("reader"))
     assert [t["name"] for t in fig["data"]] == []  # nothing to draw, but a valid figure
     assert fig["layout"]["xaxis"]["title"]["text"] == "mileage since re-profiling [km]"
+
+
+def test_figure_cache_is_a_bounded_lru():
+    from app.api.routes.figures import FigureCache
+
+    cache = FigureCache(max_bytes=40)
+    cache.put("a", "x" * 10)
+    cache.put("b", "y" * 10)
+    assert cache.get("a") == "x" * 10  # a is now the most recent
+    cache.put("c", "z" * 10)
+    cache.put("d", "w" * 10)  # 40 bytes: still fits
+    cache.put("e", "v" * 10)  # 50 > 40: the least recently used (b) goes
+    assert cache.get("b") is None and cache.get("a") is not None
+    cache.put("big", "q" * 11)  # more than a quarter of the budget: never cached
+    assert cache.get("big") is None
+
+
+def test_cached_figure_equals_the_computed_one(client, loaded, app):
+    h, profiles, _ = loaded
+    path = f"/api/v1/profiles/{profiles[1]['id']}/figures/polar"
+    first = client.get(path, headers=h)
+    second = client.get(path, headers=h)
+    assert second.status_code == 200 and second.content == first.content
+    assert second.headers["etag"] == first.headers["etag"]
+    assert app.state.figure_cache.get(first.headers["etag"]) == first.text

@@ -14,12 +14,15 @@ Numbers come from the stored analysis where it holds them (levels, peaks, RMS su
 arrays the analysis does not store (the profile at N angles, the moving-RMS series, the
 averaged spectrum) are recomputed from the stored lossless samples with the same functions
 and parameters. Handlers are plain ``def`` so the CPU work runs in the thread pool. Figures
-are immutable for a stored record: they carry a strong ETag and ``Cache-Control: private``.
+are immutable for a stored record: they carry a strong ETag and ``Cache-Control: private``,
+and the serialised body is kept in a bounded in-process LRU (:class:`FigureCache`).
 """
 
 from __future__ import annotations
 
 import hashlib
+import threading
+from collections import OrderedDict
 from typing import Annotated
 
 from fastapi import APIRouter, Path, Query, Request, Response
@@ -60,18 +63,75 @@ def _headers(etag: str) -> dict[str, str]:
     return {"ETag": etag, "Cache-Control": "private, max-age=60"}
 
 
+class FigureCache:
+    """Serialised figures by ETag, least recently used first out, bounded in bytes.
+
+    A figure is a pure function of its tag (content hash and drawing parameters), so a cached
+    body never goes stale; the bound keeps the process small (default 32 MB).
+    """
+
+    def __init__(self, max_bytes: int = 32 * 2**20):
+        self.max_bytes = max_bytes
+        self._d: OrderedDict[str, str] = OrderedDict()
+        self._size = 0
+        self._lock = threading.Lock()
+
+    def get(self, etag: str) -> str | None:
+        with self._lock:
+            body = self._d.get(etag)
+            if body is not None:
+                self._d.move_to_end(etag)
+            return body
+
+    def put(self, etag: str, body: str) -> None:
+        if len(body) > self.max_bytes // 4:
+            return
+        with self._lock:
+            if etag in self._d:
+                return
+            self._d[etag] = body
+            self._size += len(body)
+            while self._size > self.max_bytes:
+                _, old = self._d.popitem(last=False)
+                self._size -= len(old)
+
+    def clear(self) -> None:
+        with self._lock:
+            self._d.clear()
+            self._size = 0
+
+
+_CACHE_LOCK = threading.Lock()
+
+
+def figure_cache(request: Request) -> FigureCache:
+    """The application's figure cache (one per app, so one per database)."""
+    state = request.app.state
+    cache = getattr(state, "figure_cache", None)
+    if cache is None:
+        with _CACHE_LOCK:
+            cache = getattr(state, "figure_cache", None)
+            if cache is None:
+                cache = state.figure_cache = FigureCache()
+    return cache
+
+
 def _not_modified(request: Request, tag_parts: tuple) -> Response | None:
-    """A 304 when the client holds this figure already (checked before any recomputation)."""
+    """A 304 when the client holds this figure, or the cached body (before any recomputation)."""
     etag = _etag(tag_parts)
     if request.headers.get("if-none-match") == etag:
         return Response(status_code=304, headers=_headers(etag))
+    body = figure_cache(request).get(etag)
+    if body is not None:
+        return Response(body, media_type="application/json", headers=_headers(etag))
     return None
 
 
-def _figure_response(fig, tag_parts: tuple) -> Response:
-    return Response(
-        plots.to_json(fig), media_type="application/json", headers=_headers(_etag(tag_parts))
-    )
+def _figure_response(request: Request, fig, tag_parts: tuple) -> Response:
+    etag = _etag(tag_parts)
+    body = plots.to_json(fig)
+    figure_cache(request).put(etag, body)
+    return Response(body, media_type="application/json", headers=_headers(etag))
 
 
 def _profile(session, profile_id: int) -> Profile:
@@ -130,7 +190,7 @@ def order_spectrum_figure(
         alarm_db=settings.order_level_alarm_db,
         title=_title(p, "Order spectrum"),
     )
-    return _figure_response(fig, tag)
+    return _figure_response(request, fig, tag)
 
 
 @router.get("/profiles/{profile_id}/figures/third-octave", responses=FIGURE_RESPONSES)
@@ -152,7 +212,7 @@ def third_octave_figure(profile_id: ProfileId, request: Request, session: Sessio
     fig = plots.third_octave(
         bands, reference=iso3095.limit_curve(), title=_title(p, "One-third-octave spectrum")
     )
-    return _figure_response(fig, tag)
+    return _figure_response(request, fig, tag)
 
 
 @router.get("/profiles/{profile_id}/figures/polar", responses=FIGURE_RESPONSES)
@@ -190,7 +250,7 @@ def polar_figure(
         max_points=max_points,
         title=_title(p, "Profile"),
     )
-    return _figure_response(fig, tag)
+    return _figure_response(request, fig, tag)
 
 
 def _parse_orders(text: str | None) -> list[int] | None:
@@ -271,7 +331,7 @@ def growth_figure(
     )
     if h.get("reprofiling") is None:
         fig.update_xaxes(title_text="mileage [km] (no re-profiling recorded)")
-    return _figure_response(fig, tag)
+    return _figure_response(request, fig, tag)
 
 
 def _recording_signal(r: AxleboxRecording):
@@ -336,7 +396,7 @@ def moving_rms_figure(
         max_points=max_points,
         title=_title(r, "Moving RMS"),
     )
-    return _figure_response(fig, tag)
+    return _figure_response(request, fig, tag)
 
 
 @router.get("/axlebox-recordings/{recording_id}/figures/spectrum", responses=FIGURE_RESPONSES)
@@ -379,4 +439,4 @@ def spectrum_figure(
         max_points=max_points,
         title=_title(r, "Averaged spectrum"),
     )
-    return _figure_response(fig, tag)
+    return _figure_response(request, fig, tag)
