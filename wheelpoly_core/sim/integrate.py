@@ -77,7 +77,7 @@ class CoupledSystem:
         rail = tr.rail
         wb = np.sqrt(np.maximum(rail._eig()[0], 0.0))
         slab = tr.slab
-        return {
+        arrays = {
             "K": rail.n_modes,
             "kqq": np.ascontiguousarray(rail.k_qq),
             "kww": np.ascontiguousarray(rail.k_ww),
@@ -111,6 +111,17 @@ class CoupledSystem:
             "irr": self.irregularity.height,
             "irr_dx": self.irregularity.dx,
         }
+        # one set of argument types for the compiled kernel (no re-specialisation for a
+        # read-only view or an int parameter): writable C-contiguous float64/int64, floats
+        for key, val in arrays.items():
+            if isinstance(val, np.ndarray):
+                dtype = np.int64 if val.dtype.kind in "iu" else np.float64
+                arrays[key] = np.require(val, dtype=dtype, requirements=["C", "W"])
+            elif key in ("K", "n_seg", "ns", "nv"):
+                arrays[key] = int(val)
+            else:
+                arrays[key] = float(val)
+        return arrays
 
     # --- linear algebra shared by statics and the stability check -------------------------
     def stiffness(self) -> np.ndarray:
@@ -349,9 +360,9 @@ def run_compiled(system: CoupledSystem, X: np.ndarray, V: np.ndarray, n_steps: i
         X.copy(),
         V.copy(),
         1,
-        num.dt,
-        num.psi,
-        num.phi,
+        float(num.dt),
+        float(num.psi),
+        float(num.phi),
         num.decimation,
         *args,
         *[warm[k] for k in outs_order],
@@ -365,10 +376,10 @@ def run_compiled(system: CoupledSystem, X: np.ndarray, V: np.ndarray, n_steps: i
     _kernels.run(
         X,
         V,
-        n_steps,
-        num.dt,
-        num.psi,
-        num.phi,
+        int(n_steps),
+        float(num.dt),
+        float(num.psi),
+        float(num.phi),
         num.decimation,
         *args,
         *[outs[k] for k in outs_order],
@@ -442,7 +453,7 @@ def accelerations_numpy(
 def run_numpy(system: CoupledSystem, X: np.ndarray, V: np.ndarray, n_steps: int):
     """The kernel's time loop in plain numpy (reference); returns the same outputs dict."""
     num = system.scenario.numerics
-    dt, psi, phi, decim = num.dt, num.psi, num.phi, num.decimation
+    dt, psi, phi, decim = float(num.dt), float(num.psi), float(num.phi), num.decimation
     ka = system.kernel_arrays()
     v0 = 4 * ka["K"] + ka["ns"] * ka["n_seg"]
     n_out = n_steps // decim + 1
