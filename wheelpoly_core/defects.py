@@ -25,7 +25,7 @@ lines.  The baseline is therefore the periodic part of the profile:
    unmasked) until mask and lines no longer change;
 3. the residual r − baseline has a dip where it falls below −threshold, with
    threshold = max(``min_depth_um`` (50 µm), ``k_sigma``·σ_robust), σ_robust = 1.4826·MAD
-   of the first (unmasked) residual;
+   of the residual outside the dips (of the whole first residual in the first pass);
 4. per dip: depth D = −min(residual); the width w_f where the residual is below −f·D
    (f = ``depth_fraction``, default 0.5; crossings linearly interpolated); the length is the
    haversine-equivalent L_f = w_f / (1 − arccos(1 − 2f)/π)  (= 2·w_0.5 for f = ½);
@@ -323,6 +323,11 @@ def detect_flats(
         previous = state
         orders = np.concatenate((np.arange(1, low + 1), lines)).astype(int)
         resid = r - _fourier_baseline(r, spec, orders, mask)
+        # the noise scale again, outside the dips: a polygon order that the first pass
+        # missed no longer inflates the threshold
+        out = resid[~mask]
+        sigma = 1.4826 * float(np.median(np.abs(out - np.median(out))))
+        thr = max(min_depth_um, k_sigma * sigma)
     flats = []
     f = float(depth_fraction)
     shape = 1.0 - np.arccos(1.0 - 2.0 * f) / np.pi
