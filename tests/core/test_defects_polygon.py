@@ -168,3 +168,20 @@ def test_polygon_lines_finds_the_polygon_under_a_deep_flat():
     assert_flat(f, 80.0, 1.0, 900.0)
     away = np.abs(X - 940.0) > 60.0
     assert np.abs(resid[away]).max() < 5.0
+
+
+def test_shallow_flat_beside_a_deep_flat_that_hides_the_polygon_line():
+    """A 1 mm × 80 mm flat's continuum hides the 45 µm order-24 line on the raw spectrum
+    (checked), so the first pass leaves the polygon in the residual; after the lines and the
+    noise scale are re-estimated outside the dips, the 0.15 mm × 40 mm flat is found too."""
+    r = (
+        polygon({1: (20.0, 0.5), 24: (45.0, 0.0)})
+        + flat(80.0, 1.0, 2000.0)
+        + flat(40.0, 0.15, 700.0)
+        + noise(2.0, 4)
+    )
+    assert 24 not in defects.polygon_lines(np.fft.rfft(r), N)
+    res = analyze_profile(make_profile(X, r), radius_m=R_MM / 1000)
+    assert len(res.flats) == 2
+    assert_flat(res.flats[0], 80.0, 1.0, 2000.0)
+    assert_flat(res.flats[1], 40.0, 0.15, 700.0)
