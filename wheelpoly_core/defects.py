@@ -48,6 +48,8 @@ from functools import lru_cache
 
 import numpy as np
 
+from wheelpoly_core.errors import InvalidParameter
+
 
 @dataclass(frozen=True)
 class Flat:
@@ -58,7 +60,7 @@ class Flat:
     position_mm : float
         Centre of the dip (midpoint of the two depth-fraction crossings) [mm].
     depth_mm : float
-        Depth below the smooth baseline [mm].
+        Depth below the periodic baseline (orders 0–20 and the polygon lines) [mm].
     length_mm : float
         Haversine-equivalent length L_f [mm] from the width at ``depth_fraction``.
     width_at_fraction_mm : float
@@ -291,6 +293,15 @@ def detect_flats(
     residual_um : ndarray
         r − baseline [µm].
     """
+    if not 0.0 < depth_fraction < 1.0:
+        raise InvalidParameter(
+            f"must lie strictly between 0 and 1, got {depth_fraction}", field="depth_fraction"
+        )
+    for name, value in (("baseline_order", baseline_order), ("iterations", iterations)):
+        if value < 0:
+            raise InvalidParameter(f"must be ≥ 0, got {value}", field=name)
+    if line_ratio <= 0:
+        raise InvalidParameter(f"must be > 0, got {line_ratio}", field="line_ratio")
     r = np.asarray(r_um, dtype=float)
     n = r.shape[0]
     low = int(min(baseline_order, n // 4))

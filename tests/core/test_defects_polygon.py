@@ -185,3 +185,14 @@ def test_shallow_flat_beside_a_deep_flat_that_hides_the_polygon_line():
     assert len(res.flats) == 2
     assert_flat(res.flats[0], 80.0, 1.0, 2000.0)
     assert_flat(res.flats[1], 40.0, 0.15, 700.0)
+
+
+@pytest.mark.parametrize(
+    ("option", "value"),
+    [("depth_fraction", 0.0), ("depth_fraction", 1.0), ("iterations", -1), ("line_ratio", 0.0)],
+)
+def test_bad_options_name_the_field(option, value):
+    from wheelpoly_core.errors import InvalidParameter
+
+    with pytest.raises(InvalidParameter, match=option):
+        defects.detect_flats(np.zeros(N), 1.0, **{option: value})
