@@ -2,7 +2,8 @@
 
 - ``acceleration_vs_roughness``: each axle-box recording paired with the profile of the same
   wheel nearest in mileage since re-profiling (``pair_by_mileage``); x = the profile's level
-  of *order* [dB re 1 µm] (or its band maximum when no order is given), y = the recording's
+  [dB re 1 µm] or amplitude [µm] of *order* (default: the dominant order of the operator
+  band, i.e. the band maximum), y = the recording's
   peak RMS (99.85 % value of the 2 s moving RMS) [g].
 - ``left_vs_right``: latest profile of each wheel; x = left wheel's level, y = right's,
   across axles (``left_right``).
@@ -18,13 +19,17 @@ from sqlalchemy.orm import Session
 from app.db.models import AxleboxRecording, Profile, Wheel
 from wheelpoly_core import statistics as st
 
+X_METRICS = ("level_db", "amplitude_um")
 
-def _level(p: Profile, order: int | None) -> float | None:
-    if order is None:
-        return p.band_max_level_db
+
+def _level(p: Profile, order: int | None, metric: str = "level_db") -> float | None:
+    """The profile's *metric* at *order* (default: the band's dominant order)."""
+    n = p.band_max_order if order is None else order
+    if n is None:
+        return None
     for o in (p.analysis or {}).get("orders", []):
-        if o.get("order") == order:
-            return o.get("level_db")
+        if o.get("order") == n:
+            return o.get(metric)
     return None
 
 
@@ -33,7 +38,12 @@ def _pos(w: Wheel) -> dict[str, Any]:
 
 
 def acceleration_vs_roughness(
-    session: Session, *, order: int | None, trainset: str | None, tolerance_km: float
+    session: Session,
+    *,
+    order: int | None,
+    trainset: str | None,
+    tolerance_km: float,
+    x_metric: str = "level_db",
 ) -> dict[str, Any]:
     q_p = select(Profile, Wheel).join(Wheel, Profile.wheel_id == Wheel.id)
     q_r = select(AxleboxRecording, Wheel).join(Wheel, AxleboxRecording.wheel_id == Wheel.id)
@@ -42,7 +52,7 @@ def acceleration_vs_roughness(
         q_r = q_r.where(Wheel.trainset == trainset)
     profiles = []
     for p, w in session.execute(q_p):
-        x = _level(p, order)
+        x = _level(p, order, x_metric)
         if x is not None:
             profiles.append(
                 _pos(w)
@@ -72,7 +82,12 @@ def acceleration_vs_roughness(
     return {
         "kind": "acceleration_vs_roughness",
         "order": order,
-        "x": f"level of order {order} [dB re 1 µm]" if order else "band maximum level [dB]",
+        "x": (
+            f"{'level' if x_metric == 'level_db' else 'amplitude'} of "
+            + (f"order {order}" if order else "the dominant order in the band")
+            + (" [dB re 1 µm]" if x_metric == "level_db" else " [µm]")
+        ),
+        "x_metric": x_metric,
         "y": "axle-box peak RMS, 99.85 % of the 2 s moving RMS [g]",
         "tolerance_km": tolerance_km,
         "correlation": corr.to_dict(),

@@ -113,6 +113,13 @@ def test_correlation_acceleration_vs_roughness(client, auth):
     assert c["slope"] == pytest.approx(0.5, rel=5e-3)
     assert c["intercept"] == pytest.approx(2.0, abs=0.05)
     assert len(r.json()["pairs"]) == 4
+    # amplitude instead of level, at the band's dominant order (20 here): y is linear in
+    # log(a), so Pearson r < 1 while Spearman ρ = 1 (monotone)
+    r = client.get("/api/v1/statistics/correlation", params={"x_metric": "amplitude_um"},
+                   headers=auth("reader"))  # fmt: skip
+    c = r.json()["correlation"]
+    assert [p["x"] for p in r.json()["pairs"]] == pytest.approx([5.0, 10.0, 20.0, 40.0])
+    assert c["spearman_rho"] == pytest.approx(1.0) and 0.8 < c["pearson_r"] < 0.999
 
 
 def test_correlation_left_vs_right_and_insufficient(client, auth):
