@@ -22,10 +22,11 @@ lines.  The baseline is therefore the periodic part of the profile:
    10 % + 3 samples on each side.  After each fit the lines are searched again on the spectrum
    with the dips taken out (X − FFT(residual inside the mask)), so a flat's continuum cannot
    hide a polygon order; fit, mask and lines are iterated (up to ``iterations``, first pass
-   unmasked) until mask and lines no longer change;
+   unmasked) until the mask no longer changes;
 3. the residual r − baseline has a dip where it falls below −threshold, with
    threshold = max(``min_depth_um`` (50 µm), ``k_sigma``·σ_robust), σ_robust = 1.4826·MAD
-   of the residual outside the dips (of the whole first residual in the first pass);
+   of the first (unmasked) residual, re-estimated outside the dips after the first masked fit
+   and whenever the lines change;
 4. per dip: depth D = −min(residual); the width w_f where the residual is below −f·D
    (f = ``depth_fraction``, default 0.5; crossings linearly interpolated); the length is the
    haversine-equivalent L_f = w_f / (1 − arccos(1 − 2f)/π)  (= 2·w_0.5 for f = ½);
@@ -320,25 +321,29 @@ def detect_flats(
     sigma = 1.4826 * float(np.median(np.abs(resid - med)))
     thr = max(min_depth_um, k_sigma * sigma)
     previous = None
+    refined = False
     for _ in range(iterations):
         mask = _dip_mask(resid, thr)
         if mask is None or 2 * int(mask.sum()) > n:
             break  # no dip left, or dips over half the circle: nothing to fit outside them
+        if previous is not None and np.array_equal(mask, previous):
+            break  # converged
+        previous = mask
         # the lines again, on the spectrum without the dips (the residual inside the mask is
         # the dips' estimate): a flat's continuum no longer hides a weaker polygon order
         clean = spec - np.fft.rfft(np.where(mask, resid, 0.0))
-        lines = polygon_lines(clean, n, low_order=low, **line_opts)
-        state = (mask, lines)
-        if previous is not None and all(map(np.array_equal, state, previous)):
-            break  # converged
-        previous = state
+        new_lines = polygon_lines(clean, n, low_order=low, **line_opts)
+        changed = not np.array_equal(new_lines, lines)
+        lines = new_lines
         orders = np.concatenate((np.arange(1, low + 1), lines)).astype(int)
         resid = r - _fourier_baseline(r, spec, orders, mask)
-        # the noise scale again, outside the dips: a polygon order that the first pass
-        # missed no longer inflates the threshold
-        out = resid[~mask]
-        sigma = 1.4826 * float(np.median(np.abs(out - np.median(out))))
-        thr = max(min_depth_um, k_sigma * sigma)
+        if changed or not refined:
+            # the noise scale again, outside the dips: neither a polygon order that the first
+            # pass missed nor the first pass's ringing around a deep flat inflates it
+            refined = True
+            out = resid[~mask]
+            sigma = 1.4826 * float(np.median(np.abs(out - np.median(out))))
+            thr = max(min_depth_um, k_sigma * sigma)
     flats = []
     f = float(depth_fraction)
     shape = 1.0 - np.arccos(1.0 - 2.0 * f) / np.pi

@@ -196,3 +196,22 @@ def test_bad_options_name_the_field(option, value):
 
     with pytest.raises(InvalidParameter, match=option):
         defects.detect_flats(np.zeros(N), 1.0, **{option: value})
+
+
+@pytest.mark.parametrize(("amp", "order"), [(50.0, 24), (60.0, 33), (40.0, 38)])
+@pytest.mark.parametrize(("length", "depth_mm"), [(80.0, 1.0), (72.0, 0.81)])
+def test_a_90um_flat_is_not_lost_beside_a_deep_one(amp, order, length, depth_mm):
+    """The first residual still holds the polygon's weaker neighbour order (hidden by the deep
+    flat's continuum), so its 5σ is 80–220 µm, above the 90 µm flat; the threshold comes from
+    the residual outside the dips after the first masked fit, and the shallow flat is found."""
+    harmonics = {1: (20.0, 0.5), order: (amp, 0.3), order + 1: (25.0, 1.0)}
+    r = (
+        polygon(harmonics)
+        + flat(length, depth_mm, 2000.0)
+        + flat(33.0, 0.09, 700.0)
+        + noise(3.0, 4)
+    )
+    res = analyze_profile(make_profile(X, r), radius_m=R_MM / 1000)
+    assert len(res.flats) == 2
+    assert_flat(res.flats[0], length, depth_mm, 2000.0)
+    assert_flat(res.flats[1], 33.0, 0.09, 700.0)
