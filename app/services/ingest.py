@@ -15,6 +15,7 @@ loop: parsing and analysis are CPU-bound.
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass
 from datetime import UTC, datetime
@@ -228,7 +229,7 @@ def ingest_profile(
         return IngestResult(existing, False)
 
     analysis = analyze_profile(prof, radius_m=radius_hint, allow_partial=allow_partial)
-    a = _jsonable(analysis.to_dict())
+    a = _json_ready(analysis.to_dict())
     radius_m = _finite_or_none(a.get("mean_radius_m")) or radius_hint or settings.default_radius_m
     verdicts = en15313_verdicts(a, radius_m, settings)
     band_order, band_level = band_maximum(a, settings.order_band_low, settings.order_band_high)
@@ -277,6 +278,16 @@ def _sniff_profile_format(data: bytes, filename: str | None) -> str:
 
 def _str_or_none(x) -> str | None:
     return None if x is None else str(x)[:120]
+
+
+def _json_ready(obj):
+    """*obj* itself when it is already strict JSON (the usual case: one fast C-encoder
+    pass), else :func:`_jsonable` of it."""
+    try:
+        json.dumps(obj, allow_nan=False)
+    except (TypeError, ValueError):
+        return _jsonable(obj)
+    return obj
 
 
 def _jsonable(obj):
@@ -395,7 +406,7 @@ def ingest_parsed_recording(
         content_hash=h,
         samples=codec.encode(arrays),
         device_metadata=device_meta,
-        analysis=_jsonable(a),
+        analysis=_json_ready(a),
         rms_max_g=_finite_or_none(mr.get("max")),
         rms_p99_85_g=_finite_or_none(mr.get("p99_85")),
         rms_mean_g=_finite_or_none(mr.get("mean")),

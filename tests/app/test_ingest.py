@@ -166,3 +166,12 @@ def test_get_profile_and_recording(client, auth):
     r = client.get(f"{REC_URL}/{rid}", headers=auth("reader"))
     assert r.status_code == 200 and r.json()["id"] == rid
     assert client.get(f"{REC_URL}/999999", headers=auth("reader")).status_code == 404
+
+
+def test_json_ready_turns_non_finite_and_numpy_into_plain_json():
+    from app.services.ingest import _json_ready
+
+    plain = {"a": [1.0, 2], "b": {"c": None}}
+    assert _json_ready(plain) is plain  # already strict JSON: untouched
+    got = _json_ready({"x": float("nan"), "y": np.float64(2.5), "z": np.arange(2)})
+    assert got == {"x": None, "y": 2.5, "z": [0, 1]}
