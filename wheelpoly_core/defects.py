@@ -255,6 +255,13 @@ def _dip_mask(resid: np.ndarray, thr: float, support_fraction: float = 0.25) -> 
     return mask
 
 
+def _robust_sigma(x: np.ndarray) -> float:
+    """σ = 1.4826·MAD, the MAD taken about the median (upper middle value for even size)."""
+    h = x.shape[0] // 2
+    med = np.partition(x, h)[h]
+    return 1.4826 * float(np.partition(np.abs(x - med), h)[h])
+
+
 def detect_flats(
     r_um: np.ndarray,
     spacing_mm: float,
@@ -317,8 +324,7 @@ def detect_flats(
     orders = np.concatenate((np.arange(1, low + 1), lines)).astype(int)
     resid = r - _fourier_baseline(r, spec, orders, None)
     # robust noise scale of the first residual (MAD; the dips are too short to move it)
-    med = np.median(resid)
-    sigma = 1.4826 * float(np.median(np.abs(resid - med)))
+    sigma = _robust_sigma(resid)
     thr = max(min_depth_um, k_sigma * sigma)
     previous = None
     refined = False
@@ -341,8 +347,7 @@ def detect_flats(
             # the noise scale again, outside the dips: neither a polygon order that the first
             # pass missed nor the first pass's ringing around a deep flat inflates it
             refined = True
-            out = resid[~mask]
-            sigma = 1.4826 * float(np.median(np.abs(out - np.median(out))))
+            sigma = _robust_sigma(resid[~mask])
             thr = max(min_depth_um, k_sigma * sigma)
     flats = []
     f = float(depth_fraction)
