@@ -342,7 +342,11 @@ def detect_flats(
         changed = not np.array_equal(new_lines, lines)
         lines = new_lines
         orders = np.concatenate((np.arange(1, low + 1), lines)).astype(int)
-        resid = r - _fourier_baseline(r, spec, orders, mask)
+        try:
+            base = _fourier_baseline(r, spec, orders, mask)
+        except np.linalg.LinAlgError:
+            break  # the gaps leave the series undetermined: keep the previous baseline
+        resid = r - base
         if changed or not refined:
             # the noise scale again, outside the dips: neither a polygon order that the first
             # pass missed nor the first pass's ringing around a deep flat inflates it
