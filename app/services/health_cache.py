@@ -1,18 +1,20 @@
 """An in-memory snapshot of all wheel-health rows, so that health reads (polled by many
 dashboards every few seconds) need neither a database round trip nor a worker thread.
 
-The snapshot is refreshed when older than ``ttl_s`` (setting ``health_cache_s``) or when
-this process has just written health (``invalidate()``, called after uploads). A refresh
+The snapshot is refreshed when older than ``ttl_s`` (setting ``health_cache_s``; in the
+background, the old snapshot served meanwhile) or when this process has just committed a
+write (then the next read waits for the refresh). A refresh
 first asks the database for the fingerprint (count, Σ version, Σ wheel_id·version) of the
 health table — one aggregate query — and reloads the rows only when it changed. Other
-processes' writes are therefore visible after at most ``ttl_s``. Each row's version only
-grows, so the fingerprint changes with every change of any row.
+processes' writes are therefore visible after at most ``ttl_s`` plus one refresh. Each
+row's version only grows, so the fingerprint changes with every change of any row.
 """
 
 from __future__ import annotations
 
-import asyncio
 import json
+import logging
+import threading
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -24,6 +26,7 @@ from sqlalchemy.orm import sessionmaker
 from app.db.models import WheelHealth
 
 STATUSES = ("ok", "watch", "alarm", "unknown")
+log = logging.getLogger("wheelpoly.health")
 
 
 def health_dict(h: WheelHealth) -> dict[str, Any]:
@@ -121,7 +124,14 @@ def _load(session) -> Snapshot:
 
 
 class HealthCache:
-    """The snapshot holder of one app; every commit through *session_factory* invalidates."""
+    """The snapshot holder of one app; every commit through *session_factory* invalidates.
+
+    After an invalidation (a write in this process) the next read waits for a fresh
+    snapshot (read-your-writes). When the snapshot merely aged past ``ttl_s``, reads keep
+    getting it while one background thread refreshes it (stale-while-revalidate), so polls
+    never queue behind the refresh. No asyncio primitives: the app may be served from
+    several event loops over its life (tests), and threads do not care.
+    """
 
     def __init__(self, session_factory: sessionmaker, ttl_s: float):
         self._factory = session_factory
@@ -130,34 +140,56 @@ class HealthCache:
         self._snap: Snapshot | None = None
         self._loaded_at = 0.0
         self._stale = True
-        self._lock = asyncio.Lock()
+        self._lock = threading.Lock()
+        self._refreshing = False
 
     def invalidate(self) -> None:
         self._stale = True
 
-    def _refresh_sync(self) -> Snapshot:
+    def _refresh_locked(self) -> Snapshot:
+        self._stale = False  # an invalidation during the reload marks it stale again
+        started = time.monotonic()
         with self._factory() as session:
             fp = _fingerprint(session)
-            if self._snap is not None and fp == self._snap.fingerprint:
-                return self._snap
-            return _load(session)
+            if self._snap is None or fp != self._snap.fingerprint:
+                self._snap = _load(session)
+        self._loaded_at = started
+        return self._snap
 
-    async def get(self) -> Snapshot:
-        if not self._stale and self._snap is not None:
-            if time.monotonic() - self._loaded_at < self.ttl_s:
-                return self._snap
-        async with self._lock:
-            if (
-                self._stale
-                or self._snap is None
-                or time.monotonic() - self._loaded_at >= self.ttl_s
-            ):
-                self._stale = False
-                started = time.monotonic()
+    def _refresh_blocking(self) -> Snapshot:
+        with self._lock:
+            if self._snap is not None and not self._stale and self._fresh():
+                return self._snap  # another thread refreshed while we waited
+            try:
+                return self._refresh_locked()
+            except Exception:
+                self._stale = True
+                raise
+
+    def _refresh_background(self) -> None:
+        try:
+            if self._lock.acquire(blocking=False):
                 try:
-                    self._snap = await run_in_threadpool(self._refresh_sync)
+                    self._refresh_locked()
                 except Exception:
                     self._stale = True
-                    raise
-                self._loaded_at = started
-        return self._snap
+                    log.exception("health snapshot refresh failed")
+                finally:
+                    self._lock.release()
+        finally:
+            self._refreshing = False
+
+    def _fresh(self) -> bool:
+        return time.monotonic() - self._loaded_at < self.ttl_s
+
+    async def get(self) -> Snapshot:
+        snap = self._snap
+        if snap is not None and not self._stale:
+            if self._fresh():
+                return snap
+            if self.ttl_s > 0:
+                if not self._refreshing:
+                    self._refreshing = True
+                    threading.Thread(target=self._refresh_background, daemon=True).start()
+                return snap
+        return await run_in_threadpool(self._refresh_blocking)

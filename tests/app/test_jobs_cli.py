@@ -95,8 +95,13 @@ def test_health_snapshot_sees_another_process(app, client, auth, settings):
             ingest_profile(s, settings, data=profile_csv(20, 50.0), meta=meta)
     finally:
         other.dispose()
+    # aged past the TTL: the first read gets the old snapshot and starts a refresh; the
+    # new wheel shows as soon as that refresh (one aggregate query + reload) is done
     time.sleep(settings.health_cache_s + 0.05)
-    body = client.get("/api/v1/fleet/health", headers=h).json()
+    deadline = time.monotonic() + 5.0
+    while (body := client.get("/api/v1/fleet/health", headers=h).json())["count"] == 0:
+        assert time.monotonic() < deadline, "the other process's write never showed"
+        time.sleep(0.02)
     assert body["count"] == 1 and body["wheels"][0]["status"] == "alarm"
 
 
