@@ -9,6 +9,11 @@ it takes the write lock up front and waits on the busy timeout instead of failin
 
 from __future__ import annotations
 
+import threading
+import weakref
+from collections.abc import Iterator
+from contextlib import contextmanager
+
 from sqlalchemy import Engine, create_engine, event
 from sqlalchemy.engine import make_url
 from sqlalchemy.orm import Session, sessionmaker
@@ -63,3 +68,38 @@ def begin_write(session: Session) -> None:
     """
     if not session.in_transaction():
         session.connection(execution_options={WRITE: True})
+
+
+_LOCKS: weakref.WeakKeyDictionary[Engine, threading.Lock] = weakref.WeakKeyDictionary()
+_LOCKS_GUARD = threading.Lock()
+
+
+def _engine_lock(engine: Engine) -> threading.Lock:
+    with _LOCKS_GUARD:
+        lock = _LOCKS.get(engine)
+        if lock is None:
+            lock = _LOCKS[engine] = threading.Lock()
+        return lock
+
+
+@contextmanager
+def writing(session: Session) -> Iterator[None]:
+    """A write transaction: ``BEGIN IMMEDIATE`` on SQLite, and on SQLite one writer at a time
+    per engine *inside this process* (a Python lock wakes the next writer at once, where
+    SQLite's busy handler would poll with sleeps of up to 100 ms). The block must commit or
+    roll back; a transaction still open at the end is rolled back.
+    """
+    engine = session.get_bind()
+    lock = _engine_lock(engine) if engine.dialect.name == "sqlite" else None
+    if lock is not None:
+        lock.acquire()
+    try:
+        begin_write(session)
+        yield
+    finally:
+        try:
+            if session.in_transaction():
+                session.rollback()
+        finally:
+            if lock is not None:
+                lock.release()

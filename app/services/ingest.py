@@ -32,7 +32,7 @@ from app.db import repositories as repo
 from app.db import samples as codec
 from app.db.models import AxleboxRecording, Profile, Wheel
 from app.db.repositories import TRAINSET_RE, WheelPosition
-from app.db.session import begin_write
+from app.db.session import writing
 from app.services.health import band_maximum, refresh_health
 from wheelpoly_core.errors import InvalidInput
 
@@ -235,18 +235,12 @@ def ingest_profile(
     band_order, band_level = band_maximum(a, settings.order_band_low, settings.order_band_high)
     flats = a.get("flats") or []
 
-    begin_write(session)
-    wheel = repo.get_or_create_wheel(session, pos)
-    _lock_wheel(session, wheel)
-    source_format = fmt or _sniff_profile_format(data, filename)
-    record = Profile(
-        wheel=wheel,
+    fields = dict(
         measured_at=meta.measured_at.astimezone(UTC),
         mileage_km=meta.mileage_km,
-        mileage_since_reprofiling_km=_since(session, wheel, meta.mileage_km),
         device=meta.device or _str_or_none(prof.metadata.get("device")),
         filename=(filename or None) and filename[-255:],
-        source_format=source_format,
+        source_format=fmt or _sniff_profile_format(data, filename),
         spacing_mm=float(prof.spacing_mm),
         n_samples=int(prof.n_samples),
         radius_m=float(radius_m),
@@ -262,7 +256,12 @@ def ingest_profile(
         max_flat_length_mm=max((f.get("length_mm") or 0.0 for f in flats), default=None),
         oor_mm=_finite_or_none(a.get("oor_mm")),
     )
-    return _commit_new(session, Profile, record, h, pos, settings)
+    with writing(session):
+        wheel = repo.get_or_create_wheel(session, pos)
+        _lock_wheel(session, wheel)
+        since = _since(session, wheel, meta.mileage_km)
+        record = Profile(wheel=wheel, mileage_since_reprofiling_km=since, **fields)
+        return _commit_new(session, Profile, record, h, pos, settings)
 
 
 def _sniff_profile_format(data: bytes, filename: str | None) -> str:
@@ -388,14 +387,9 @@ def ingest_parsed_recording(
     speed = rec.speed_array_kmh()
     device_meta = _jsonable(rec.metadata) | {"unit": rec.unit}
 
-    begin_write(session)
-    wheel = repo.get_or_create_wheel(session, pos)
-    _lock_wheel(session, wheel)
-    record = AxleboxRecording(
-        wheel=wheel,
+    fields = dict(
         recorded_at=meta.measured_at.astimezone(UTC),
         mileage_km=meta.mileage_km,
-        mileage_since_reprofiling_km=_since(session, wheel, meta.mileage_km),
         device=meta.device or _str_or_none(rec.metadata.get("device")),
         filename=(filename or None) and filename[-255:],
         source_format=source_format,
@@ -411,4 +405,9 @@ def ingest_parsed_recording(
         rms_p99_85_g=_finite_or_none(mr.get("p99_85")),
         rms_mean_g=_finite_or_none(mr.get("mean")),
     )
-    return _commit_new(session, AxleboxRecording, record, h, pos, settings)
+    with writing(session):
+        wheel = repo.get_or_create_wheel(session, pos)
+        _lock_wheel(session, wheel)
+        since = _since(session, wheel, meta.mileage_km)
+        record = AxleboxRecording(wheel=wheel, mileage_since_reprofiling_km=since, **fields)
+        return _commit_new(session, AxleboxRecording, record, h, pos, settings)

@@ -11,7 +11,7 @@ from app.core.config import Settings
 from app.core.errors import Problem, field_error
 from app.db import repositories as repo
 from app.db.models import Reprofiling, Wheel
-from app.db.session import begin_write
+from app.db.session import writing
 from app.services.health import refresh_health
 
 
@@ -46,21 +46,21 @@ def add_reprofiling(
             errors=errors,
         )
     session.rollback()
-    begin_write(session)
-    wheel = repo.get_or_create_wheel(session, pos)
-    rp = Reprofiling(
-        wheel_id=wheel.id,
-        done_at=done_at.astimezone(UTC),
-        mileage_km=mileage_km,
-        radius_m=radius_m,
-        note=note,
-    )
-    session.add(rp)
-    if radius_m is not None:
-        wheel.nominal_radius_m = radius_m
-    session.flush()
-    refresh_health(session, wheel, settings)
-    session.commit()
+    with writing(session):
+        wheel = repo.get_or_create_wheel(session, pos)
+        rp = Reprofiling(
+            wheel_id=wheel.id,
+            done_at=done_at.astimezone(UTC),
+            mileage_km=mileage_km,
+            radius_m=radius_m,
+            note=note,
+        )
+        session.add(rp)
+        if radius_m is not None:
+            wheel.nominal_radius_m = radius_m
+        session.flush()
+        refresh_health(session, wheel, settings)
+        session.commit()
     return wheel, rp
 
 
