@@ -48,32 +48,9 @@ def _slab_load(A, php, pseg, s, slab0, ns, f):
 
 
 @nb.njit(**_JIT)
-def accelerations(
-    X, V, t, A, P, zr, zw_buf,
-    K, kqq, kww, kqw, cq, shape_scale, a1,
-    zp, php, pseg, kp, cp, n_seg, ns, slab_w2, slab_c,
-    nv, inv_mass, v_ptr, v_idx, kv, cv, fg, bc,
-    c_h, wheel_x0, speed, radius, rough, theta0, irr, irr_dx,
-    u_buf, fv_buf,
-):  # fmt: skip
-    """A = f(X, V, t); also fills the contact forces P (8,) and rail deflections zr (8,)."""
+def _pads_general(X, V, A, K, zp, php, pseg, kp, cp, ns, slab0, u_buf):
+    """Pad forces through the (N_pads × K) mode-shape matrix at the pads (any pad layout)."""
     n_pad = zp.shape[0]
-    slab0 = 4 * K
-    veh0 = slab0 + n_seg * ns
-    # rail internal forces
-    for r in range(2):
-        oq = 2 * K * r
-        ow = oq + K
-        for k in range(K):
-            q = X[oq + k]
-            w = X[ow + k]
-            A[oq + k] = -kqq[k] * q + kqw[k] * w - cq[k] * V[oq + k]
-            A[ow + k] = -kww[k] * w + kqw[k] * q
-    # slab internal forces
-    for g in range(n_seg):
-        for n in range(ns):
-            i = slab0 + g * ns + n
-            A[i] = -slab_w2[n] * X[i] - slab_c[n] * V[i]
     # pads: F_s = k (z_r - z_s) + c (z_r' - z_s'); both rails share the pad shape rows
     o0 = 0
     o1 = 2 * K
@@ -150,6 +127,117 @@ def accelerations(
     for k in range(K):
         A[o0 + k] += a0[k]
         A[o1 + k] += a1r[k]
+
+
+@nb.njit(**_JIT)
+def _pads_folded(X, V, A, K, tf, fdiag, fold_j, fold_sign, php, pseg, kp, cp, ns, slab0, f_buf):
+    """Pad forces on an aligned pad grid (rail length N·d, pads at half bays).
+
+    Z_k(x_s) = σ_k T_{s j_k} with T_{sj} = c sin(jπ(s + ½)/N) (``tf``, N × M, M = min(K, N)
+    harmonics), so with u_k = k_pad q_k + c_pad q̇_k and the fold U_j = Σ_{k: j_k = j} σ_k u_k:
+
+        F_s = (T U)_s − ζ_s,   ζ_s = Σ_n φ_n(x_s)(k_pad η_n + c_pad η̇_n)   (slab at pad s)
+        Σ_s F_s Z_k(x_s) = σ_k [(TᵀT U)_j − (Tᵀ ζ)_j],  TᵀT = diag(``fdiag``) exactly
+        (discrete orthogonality of the DST-II: c² N/2, and c² N for j = N).
+
+    The rail-on-pad stiffness is diagonal in the harmonics; only the slab coupling needs the
+    products T(U⁰ + U¹) (pad loads on the slab, both rails) and Tᵀζ (shared by both rails):
+    2·N·M multiply-adds per step instead of 4·N·K.
+    """
+    n_pad = tf.shape[0]
+    m = tf.shape[1]
+    o1 = 2 * K
+    uf0 = f_buf[0]
+    uf1 = f_buf[1]
+    hf = f_buf[2]
+    for j in range(m):
+        uf0[j] = 0.0
+        uf1[j] = 0.0
+        hf[j] = 0.0
+    for k in range(K):
+        jk = fold_j[k]
+        sg = fold_sign[k]
+        uf0[jk] += sg * (kp * X[k] + cp * V[k])
+        uf1[jk] += sg * (kp * X[o1 + k] + cp * V[o1 + k])
+    if ns > 0:
+        usum = f_buf[3]
+        for j in range(m):
+            usum[j] = uf0[j] + uf1[j]
+        # blocks of 4 pads (usum and hf loaded once per block)
+        n_full = n_pad - n_pad % 4
+        for s0 in range(0, n_full, 4):
+            r0 = tf[s0]
+            r1 = tf[s0 + 1]
+            r2 = tf[s0 + 2]
+            r3 = tf[s0 + 3]
+            g0 = 0.0
+            g1 = 0.0
+            g2 = 0.0
+            g3 = 0.0
+            for j in range(m):
+                x = usum[j]
+                g0 += r0[j] * x
+                g1 += r1[j] * x
+                g2 += r2[j] * x
+                g3 += r3[j] * x
+            zs0 = _slab_at_pad(X, V, php, pseg, s0, slab0, ns, kp, cp)
+            zs1 = _slab_at_pad(X, V, php, pseg, s0 + 1, slab0, ns, kp, cp)
+            zs2 = _slab_at_pad(X, V, php, pseg, s0 + 2, slab0, ns, kp, cp)
+            zs3 = _slab_at_pad(X, V, php, pseg, s0 + 3, slab0, ns, kp, cp)
+            # pad loads of both rails on the slab point
+            _slab_load(A, php, pseg, s0, slab0, ns, g0 - 2.0 * zs0)
+            _slab_load(A, php, pseg, s0 + 1, slab0, ns, g1 - 2.0 * zs1)
+            _slab_load(A, php, pseg, s0 + 2, slab0, ns, g2 - 2.0 * zs2)
+            _slab_load(A, php, pseg, s0 + 3, slab0, ns, g3 - 2.0 * zs3)
+            for j in range(m):
+                hf[j] += r0[j] * zs0 + r1[j] * zs1 + r2[j] * zs2 + r3[j] * zs3
+        for s in range(n_full, n_pad):
+            row = tf[s]
+            zs = _slab_at_pad(X, V, php, pseg, s, slab0, ns, kp, cp)
+            g = 0.0
+            for j in range(m):
+                g += row[j] * usum[j]
+            _slab_load(A, php, pseg, s, slab0, ns, g - 2.0 * zs)
+            for j in range(m):
+                hf[j] += row[j] * zs
+    for k in range(K):
+        jk = fold_j[k]
+        sg = fold_sign[k]
+        A[k] -= sg * (fdiag[jk] * uf0[jk] - hf[jk])
+        A[o1 + k] -= sg * (fdiag[jk] * uf1[jk] - hf[jk])
+
+
+@nb.njit(**_JIT)
+def accelerations(
+    X, V, t, A, P, zr, zw_buf,
+    K, kqq, kww, kqw, cq, shape_scale, a1,
+    zp, php, pseg, kp, cp, n_seg, ns, slab_w2, slab_c,
+    n_fold, tf, fdiag, fold_j, fold_sign,
+    nv, inv_mass, v_ptr, v_idx, kv, cv, fg, bc,
+    c_h, wheel_x0, speed, radius, rough, theta0, irr, irr_dx,
+    u_buf, f_buf, fv_buf,
+):  # fmt: skip
+    """A = f(X, V, t); also fills the contact forces P (8,) and rail deflections zr (8,)."""
+    slab0 = 4 * K
+    veh0 = slab0 + n_seg * ns
+    # rail internal forces
+    for r in range(2):
+        oq = 2 * K * r
+        ow = oq + K
+        for k in range(K):
+            q = X[oq + k]
+            w = X[ow + k]
+            A[oq + k] = -kqq[k] * q + kqw[k] * w - cq[k] * V[oq + k]
+            A[ow + k] = -kww[k] * w + kqw[k] * q
+    # slab internal forces
+    for g in range(n_seg):
+        for n in range(ns):
+            i = slab0 + g * ns + n
+            A[i] = -slab_w2[n] * X[i] - slab_c[n] * V[i]
+    if n_fold > 0:
+        _pads_folded(X, V, A, K, tf, fdiag, fold_j, fold_sign, php, pseg, kp, cp, ns, slab0, f_buf)
+    else:
+        _pads_general(X, V, A, K, zp, php, pseg, kp, cp, ns, slab0, u_buf)
     # vehicle linear forces
     for i in range(nv):
         acc = fg[i]
@@ -310,6 +398,7 @@ def run(
     X, V, n_steps, dt, psi, phi, decim,
     K, kqq, kww, kqw, cq, shape_scale, a1,
     zp, php, pseg, kp, cp, n_seg, ns, slab_w2, slab_c,
+    n_fold, tf, fdiag, fold_j, fold_sign,
     nv, inv_mass, v_ptr, v_idx, kv, cv, fg, bc, bb,
     c_h, wheel_x0, speed, radius, rough, theta0, irr, irr_dx,
     out_force, out_box, out_angle, out_rail, p_max, p_min, loss_steps, loss_events,
@@ -324,13 +413,15 @@ def run(
     zr = np.zeros(8)
     zw_buf = np.zeros((K, 8))
     u_buf = np.zeros((4, K))
+    f_buf = np.zeros((4, max(tf.shape[1], 1)))
     fv_buf = np.zeros(nv)
     in_loss = np.zeros(8, dtype=np.bool_)
     accelerations(
         X, V, 0.0, A, P, zr, zw_buf, K, kqq, kww, kqw, cq, shape_scale, a1,
         zp, php, pseg, kp, cp, n_seg, ns, slab_w2, slab_c,
+        n_fold, tf, fdiag, fold_j, fold_sign,
         nv, inv_mass, v_ptr, v_idx, kv, cv, fg, bc,
-        c_h, wheel_x0, speed, radius, rough, theta0, irr, irr_dx, u_buf, fv_buf,
+        c_h, wheel_x0, speed, radius, rough, theta0, irr, irr_dx, u_buf, f_buf, fv_buf,
     )  # fmt: skip
     i_out = 0
     dt2 = dt * dt
@@ -375,7 +466,8 @@ def run(
         accelerations(
             X, V, (step + 1) * dt, A, P, zr, zw_buf, K, kqq, kww, kqw, cq, shape_scale, a1,
             zp, php, pseg, kp, cp, n_seg, ns, slab_w2, slab_c,
+            n_fold, tf, fdiag, fold_j, fold_sign,
             nv, inv_mass, v_ptr, v_idx, kv, cv, fg, bc,
-            c_h, wheel_x0, speed, radius, rough, theta0, irr, irr_dx, u_buf, fv_buf,
+            c_h, wheel_x0, speed, radius, rough, theta0, irr, irr_dx, u_buf, f_buf, fv_buf,
         )  # fmt: skip
     return i_out

@@ -24,7 +24,12 @@ from wheelpoly_core.sim import _kernels
 from wheelpoly_core.sim.contact import hertz_constant, hertz_force
 from wheelpoly_core.sim.roughness import RailIrregularity, WheelRoughness
 from wheelpoly_core.sim.scenario import Scenario
-from wheelpoly_core.sim.track import TrackMatrices, track_matrices
+from wheelpoly_core.sim.track import (
+    TrackMatrices,
+    aligned_pad_count,
+    pad_harmonic_fold,
+    track_matrices,
+)
 from wheelpoly_core.sim.vehicle import VehicleMatrices, vehicle_matrices
 
 __all__ = ["CoupledSystem", "build_system", "run_numpy", "simulate", "static_equilibrium"]
@@ -72,7 +77,16 @@ class CoupledSystem:
     def wheel_positions(self, t: float) -> np.ndarray:
         return self.wheel_x0 + self.speed * t
 
-    def kernel_arrays(self) -> dict:
+    @property
+    def aligned_pads(self) -> int | None:
+        """N when the pads lie on the rail's half-bay grid (L = N·d, x₀ = d/2), else None:
+        the kernel then uses the exact pad-harmonic fold (``_kernels._pads_folded``)."""
+        n = aligned_pad_count(self.scenario.track)
+        return n if n is not None and n == self.track.pad_x.size else None
+
+    def kernel_arrays(self, fold: bool = True) -> dict:
+        """Arrays and scalars of the compiled kernel; ``fold=False`` forces the general
+        pad-shape matrix even on an aligned pad grid (for tests)."""
         tr, ve = self.track, self.vehicle
         rail = tr.rail
         wb = np.sqrt(np.maximum(rail._eig()[0], 0.0))
@@ -110,6 +124,7 @@ class CoupledSystem:
             "theta0": self.roughness.initial_angle,
             "irr": self.irregularity.height,
             "irr_dx": self.irregularity.dx,
+            **self._fold_arrays(fold),
         }
         # one set of argument types for the compiled kernel (no re-specialisation for a
         # read-only view or an int parameter): writable C-contiguous float64/int64, floats
@@ -117,11 +132,32 @@ class CoupledSystem:
             if isinstance(val, np.ndarray):
                 dtype = np.int64 if val.dtype.kind in "iu" else np.float64
                 arrays[key] = np.require(val, dtype=dtype, requirements=["C", "W"])
-            elif key in ("K", "n_seg", "ns", "nv"):
+            elif key in ("K", "n_seg", "ns", "nv", "n_fold"):
                 arrays[key] = int(val)
             else:
                 arrays[key] = float(val)
         return arrays
+
+    def _fold_arrays(self, fold: bool) -> dict:
+        k = self.n_rail_modes
+        n = self.aligned_pads if fold else None
+        if n is None:
+            return {
+                "n_fold": 0,
+                "tf": np.zeros((self.track.pad_x.size, 0)),
+                "fdiag": np.zeros(0),
+                "fold_j": np.zeros(k, dtype=np.int64),
+                "fold_sign": np.zeros(k),
+            }
+        j, sign = pad_harmonic_fold(k, n)
+        m = min(k, n)  # harmonics that occur
+        c = self.track.rail.shape_scale
+        theta = np.pi * (np.arange(n) + 0.5) / n
+        tf = c * np.sin(np.outer(theta, np.arange(1, m + 1)))
+        fdiag = np.full(m, c * c * n / 2)
+        if m == n:
+            fdiag[-1] = c * c * n  # T_{s,N} = c (−1)^s
+        return {"n_fold": n, "tf": tf, "fdiag": fdiag, "fold_j": j, "fold_sign": sign}
 
     # --- linear algebra shared by statics and the stability check -------------------------
     def stiffness(self) -> np.ndarray:
@@ -332,15 +368,25 @@ def _output_arrays(system: CoupledSystem):
     }
 
 
-def run_compiled(system: CoupledSystem, X: np.ndarray, V: np.ndarray, n_steps: int | None = None):
+def run_compiled(
+    system: CoupledSystem,
+    X: np.ndarray,
+    V: np.ndarray,
+    n_steps: int | None = None,
+    *,
+    fold: bool = True,
+):
     """Advance the compiled kernel; returns (outputs dict, wall time [s] of the kernel call).
-    The kernel is compiled (or loaded from cache) by a one-step warm-up first."""
-    ka = system.kernel_arrays()
+    The kernel is compiled (or loaded from cache) by a one-step warm-up first.  ``fold``:
+    use the pad-harmonic fold when the pad grid is aligned (``False`` forces the general
+    pad-shape matrix; same results to round-off)."""
+    ka = system.kernel_arrays(fold)
     num = system.scenario.numerics
     n_steps = system.n_steps if n_steps is None else n_steps
     order = [
         "K", "kqq", "kww", "kqw", "cq", "shape_scale", "a1",
         "zp", "php", "pseg", "kp", "cp", "n_seg", "ns", "slab_w2", "slab_c",
+        "n_fold", "tf", "fdiag", "fold_j", "fold_sign",
         "nv", "inv_mass", "v_ptr", "v_idx", "kv_val", "cv_val", "fg", "bc", "bb",
         "c_h", "wheel_x0", "speed", "radius", "rough", "theta0", "irr", "irr_dx",
     ]  # fmt: skip

@@ -40,6 +40,8 @@ __all__ = [
     "RailModes",
     "SlabModes",
     "TrackMatrices",
+    "aligned_pad_count",
+    "pad_harmonic_fold",
     "pad_positions",
     "rail_mode_count",
     "rail_modes",
@@ -164,6 +166,53 @@ def pad_positions(track: Track) -> np.ndarray:
     n = math.floor((L - x0) / d + 1e-9) + 1
     x = x0 + d * np.arange(n)
     return x[(x > 0) & (x < L)]
+
+
+ALIGNED_TOLERANCE = 1e-12  # relative to the rail length (≈ 7e-11 m on 70 m)
+
+
+def aligned_pad_count(track: Track) -> int | None:
+    """N if the pads lie on the rail's own half-bay grid, else None.
+
+    Aligned means ``rail_length = N·d`` and ``x_0 = d/2`` (pads at x_s = (s + ½)·d,
+    s = 0 … N−1), each to within ``ALIGNED_TOLERANCE·L``.  On that grid the rail shapes at
+    the pads alias exactly onto N pad harmonics (see :func:`pad_harmonic_fold`).
+    """
+    d, L = track.sleeper_spacing, track.rail_length
+    n = round(L / d)
+    tol = ALIGNED_TOLERANCE * L
+    if n < 1 or abs(n * d - L) > tol or abs(track.pad_x0 - 0.5 * d) > tol:
+        return None
+    if pad_positions(track).size != n:
+        return None
+    return int(n)
+
+
+def pad_harmonic_fold(n_modes: int, n_pads: int) -> tuple[np.ndarray, np.ndarray]:
+    """Aliasing of rail mode k onto a pad harmonic j on an aligned pad grid.
+
+    With θ_s = π(s + ½)/N (pads of an aligned grid, :func:`aligned_pad_count`),
+
+        sin((2N − j) θ_s) = sin(j θ_s),   sin((k + 2N) θ_s) = −sin(k θ_s),
+
+    so sin(k θ_s) = σ_k sin(j_k θ_s) with j_k ∈ 1 … N and σ_k ∈ {−1, 0, +1}
+    (σ_k = 0 for k a multiple of 2N: that mode has a node at every pad).
+
+    Returns
+    -------
+    j : (K,) int64
+        0-based harmonic index j_k − 1.
+    sign : (K,) float64
+        σ_k.
+    """
+    n = int(n_pads)
+    k = np.arange(1, int(n_modes) + 1)
+    m = k % (2 * n)
+    sign = np.where((k // (2 * n)) % 2 == 0, 1.0, -1.0)
+    j = np.where(m <= n, m, 2 * n - m)
+    sign = np.where(m == 0, 0.0, sign)
+    j = np.where(m == 0, 1, j)
+    return (j - 1).astype(np.int64), sign
 
 
 _FREE_FREE_ROOTS = (4.730040744862704, 7.853204624095838, 10.995607838001671, 14.137165491257464)
