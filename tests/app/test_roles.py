@@ -99,3 +99,43 @@ def test_lower_role_is_403_and_needed_role_passes_auth(client, keys, method, pat
 def test_hierarchy():
     assert Role.admin.allows("reader") and Role.planner.allows("uploader")
     assert not Role.reader.allows("uploader") and not Role.uploader.allows("planner")
+
+
+def test_settings_refuse_unsafe_or_contradictory_values(tmp_path):
+    from pydantic import ValidationError
+
+    from app.core.config import Settings
+
+    with pytest.raises(ValidationError, match="ALLOW_INSECURE_AUTH"):
+        Settings(auth_mode="disabled", data_dir=tmp_path)
+    with pytest.raises(ValidationError, match="order_level_watch_db"):
+        Settings(order_level_watch_db=31, order_level_alarm_db=30, data_dir=tmp_path)
+    with pytest.raises(ValidationError, match="order_band_low"):
+        Settings(order_band_low=30, order_band_high=10, data_dir=tmp_path)
+
+
+def test_settings_from_environment(monkeypatch, tmp_path):
+    from app.core.config import Settings
+
+    monkeypatch.setenv("WHEELPOLY_DATA_DIR", str(tmp_path))
+    monkeypatch.setenv("WHEELPOLY_AXLEBOX_RMS_ALARM_G", "40")
+    s = Settings()
+    assert s.axlebox_rms_alarm_g == 40.0
+    assert s.effective_database_url == f"sqlite:///{(tmp_path / 'wheelpoly.db').resolve()}"
+
+
+def test_auth_disabled_admits_everyone(db_url, tmp_path):
+    from fastapi.testclient import TestClient
+
+    from app.core.config import Settings
+    from app.main import create_app
+
+    s = Settings(database_url=db_url, data_dir=tmp_path, auth_mode="disabled",
+                 allow_insecure_auth=True)  # fmt: skip
+    application = create_app(s)
+    try:
+        with TestClient(application) as c:
+            assert c.get("/api/v1/wheels").status_code == 200
+            assert c.get("/api/v1/keys").status_code == 200  # even admin routes
+    finally:
+        application.state.engine.dispose()
