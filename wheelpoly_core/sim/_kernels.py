@@ -130,22 +130,25 @@ def _pads_general(X, V, A, K, zp, php, pseg, kp, cp, ns, slab0, u_buf):
 
 
 @nb.njit(**_JIT)
-def _pads_folded(X, V, A, K, tf, fdiag, fold_j, fold_sign, php, pseg, kp, cp, ns, slab0, f_buf):
+def _pads_folded(X, V, A, K, fdiag, fold_j, fold_sign, bt, gss, kp, cp, ns, slab0, f_buf):
     """Pad forces on an aligned pad grid (rail length N·d, pads at half bays).
 
-    Z_k(x_s) = σ_k T_{s j_k} with T_{sj} = c sin(jπ(s + ½)/N) (``tf``, N × M, M = min(K, N)
-    harmonics), so with u_k = k_pad q_k + c_pad q̇_k and the fold U_j = Σ_{k: j_k = j} σ_k u_k:
+    Z_k(x_s) = σ_k T_{s j_k} with T_{sj} = c sin(jπ(s + ½)/N), j = 1 … M = min(K, N), so with
+    u_k = k_pad q_k + c_pad q̇_k, the fold U_j = Σ_{k: j_k = j} σ_k u_k, the slab coordinates'
+    e_i = k_pad η_i + c_pad η̇_i and Φ (N_pads × n_slab) the slab shapes at the pads:
 
-        F_s = (T U)_s − ζ_s,   ζ_s = Σ_n φ_n(x_s)(k_pad η_n + c_pad η̇_n)   (slab at pad s)
-        Σ_s F_s Z_k(x_s) = σ_k [(TᵀT U)_j − (Tᵀ ζ)_j],  TᵀT = diag(``fdiag``) exactly
-        (discrete orthogonality of the DST-II: c² N/2, and c² N for j = N).
+        F_s = (T U)_s − (Φ e)_s                          pad force, per rail
+        Σ_s F_s Z_k(x_s) = σ_k [D_j U_j − (B e)_j]       rail modal load, j = j_k
+        Σ_s (F⁰_s + F¹_s) Φ_si = (Bᵀ(U⁰ + U¹))_i − 2 (ΦᵀΦ e)_i   slab modal load
 
-    The rail-on-pad stiffness is diagonal in the harmonics; only the slab coupling needs the
-    products T(U⁰ + U¹) (pad loads on the slab, both rails) and Tᵀζ (shared by both rails):
-    2·N·M multiply-adds per step instead of 4·N·K.
+    with TᵀT = D = diag(``fdiag``) exactly (discrete orthogonality of the DST-II: c² N/2, and
+    c² N for j = N), B = TᵀΦ (``bt`` = Bᵀ, n_slab × M) and ΦᵀΦ block-diagonal per slab
+    segment (``gss``, row i: its ns entries within the segment).  The rail-on-pad stiffness
+    is diagonal in the harmonics; only the slab coupling costs 2·n_slab·M multiply-adds per
+    step instead of 4·N·K.
     """
-    n_pad = tf.shape[0]
-    m = tf.shape[1]
+    m = fdiag.shape[0]
+    n_slab = bt.shape[0]
     o1 = 2 * K
     uf0 = f_buf[0]
     uf1 = f_buf[1]
@@ -159,17 +162,24 @@ def _pads_folded(X, V, A, K, tf, fdiag, fold_j, fold_sign, php, pseg, kp, cp, ns
         sg = fold_sign[k]
         uf0[jk] += sg * (kp * X[k] + cp * V[k])
         uf1[jk] += sg * (kp * X[o1 + k] + cp * V[o1 + k])
-    if ns > 0:
+    if n_slab > 0:
         usum = f_buf[3]
+        e = f_buf[4]
         for j in range(m):
             usum[j] = uf0[j] + uf1[j]
-        # blocks of 4 pads (usum and hf loaded once per block)
-        n_full = n_pad - n_pad % 4
-        for s0 in range(0, n_full, 4):
-            r0 = tf[s0]
-            r1 = tf[s0 + 1]
-            r2 = tf[s0 + 2]
-            r3 = tf[s0 + 3]
+        for i in range(n_slab):
+            e[i] = kp * X[slab0 + i] + cp * V[slab0 + i]
+        # rows of Bᵀ in blocks of 4 (usum and hf loaded once per block)
+        n_full = n_slab - n_slab % 4
+        for i0 in range(0, n_full, 4):
+            r0 = bt[i0]
+            r1 = bt[i0 + 1]
+            r2 = bt[i0 + 2]
+            r3 = bt[i0 + 3]
+            e0 = e[i0]
+            e1 = e[i0 + 1]
+            e2 = e[i0 + 2]
+            e3 = e[i0 + 3]
             g0 = 0.0
             g1 = 0.0
             g2 = 0.0
@@ -180,26 +190,26 @@ def _pads_folded(X, V, A, K, tf, fdiag, fold_j, fold_sign, php, pseg, kp, cp, ns
                 g1 += r1[j] * x
                 g2 += r2[j] * x
                 g3 += r3[j] * x
-            zs0 = _slab_at_pad(X, V, php, pseg, s0, slab0, ns, kp, cp)
-            zs1 = _slab_at_pad(X, V, php, pseg, s0 + 1, slab0, ns, kp, cp)
-            zs2 = _slab_at_pad(X, V, php, pseg, s0 + 2, slab0, ns, kp, cp)
-            zs3 = _slab_at_pad(X, V, php, pseg, s0 + 3, slab0, ns, kp, cp)
-            # pad loads of both rails on the slab point
-            _slab_load(A, php, pseg, s0, slab0, ns, g0 - 2.0 * zs0)
-            _slab_load(A, php, pseg, s0 + 1, slab0, ns, g1 - 2.0 * zs1)
-            _slab_load(A, php, pseg, s0 + 2, slab0, ns, g2 - 2.0 * zs2)
-            _slab_load(A, php, pseg, s0 + 3, slab0, ns, g3 - 2.0 * zs3)
-            for j in range(m):
-                hf[j] += r0[j] * zs0 + r1[j] * zs1 + r2[j] * zs2 + r3[j] * zs3
-        for s in range(n_full, n_pad):
-            row = tf[s]
-            zs = _slab_at_pad(X, V, php, pseg, s, slab0, ns, kp, cp)
+                hf[j] += r0[j] * e0 + r1[j] * e1 + r2[j] * e2 + r3[j] * e3
+            A[slab0 + i0] += g0
+            A[slab0 + i0 + 1] += g1
+            A[slab0 + i0 + 2] += g2
+            A[slab0 + i0 + 3] += g3
+        for i in range(n_full, n_slab):
+            r = bt[i]
+            ei = e[i]
             g = 0.0
             for j in range(m):
-                g += row[j] * usum[j]
-            _slab_load(A, php, pseg, s, slab0, ns, g - 2.0 * zs)
-            for j in range(m):
-                hf[j] += row[j] * zs
+                g += r[j] * usum[j]
+                hf[j] += r[j] * ei
+            A[slab0 + i] += g
+        # − 2 ΦᵀΦ e, block-diagonal per segment
+        for i in range(n_slab):
+            o = (i // ns) * ns
+            acc = 0.0
+            for n in range(ns):
+                acc += gss[i, n] * e[o + n]
+            A[slab0 + i] -= 2.0 * acc
     for k in range(K):
         jk = fold_j[k]
         sg = fold_sign[k]
@@ -212,7 +222,7 @@ def accelerations(
     X, V, t, A, P, zr, zw_buf,
     K, kqq, kww, kqw, cq, shape_scale, a1,
     zp, php, pseg, kp, cp, n_seg, ns, slab_w2, slab_c,
-    n_fold, tf, fdiag, fold_j, fold_sign,
+    n_fold, fdiag, fold_j, fold_sign, bt, gss,
     nv, inv_mass, v_ptr, v_idx, kv, cv, fg, bc,
     c_h, wheel_x0, speed, radius, rough, theta0, irr, irr_dx,
     u_buf, f_buf, fv_buf,
@@ -235,7 +245,7 @@ def accelerations(
             i = slab0 + g * ns + n
             A[i] = -slab_w2[n] * X[i] - slab_c[n] * V[i]
     if n_fold > 0:
-        _pads_folded(X, V, A, K, tf, fdiag, fold_j, fold_sign, php, pseg, kp, cp, ns, slab0, f_buf)
+        _pads_folded(X, V, A, K, fdiag, fold_j, fold_sign, bt, gss, kp, cp, ns, slab0, f_buf)
     else:
         _pads_general(X, V, A, K, zp, php, pseg, kp, cp, ns, slab0, u_buf)
     # vehicle linear forces
@@ -398,7 +408,7 @@ def run(
     X, V, n_steps, dt, psi, phi, decim,
     K, kqq, kww, kqw, cq, shape_scale, a1,
     zp, php, pseg, kp, cp, n_seg, ns, slab_w2, slab_c,
-    n_fold, tf, fdiag, fold_j, fold_sign,
+    n_fold, fdiag, fold_j, fold_sign, bt, gss,
     nv, inv_mass, v_ptr, v_idx, kv, cv, fg, bc, bb,
     c_h, wheel_x0, speed, radius, rough, theta0, irr, irr_dx,
     out_force, out_box, out_angle, out_rail, p_max, p_min, loss_steps, loss_events,
@@ -413,13 +423,13 @@ def run(
     zr = np.zeros(8)
     zw_buf = np.zeros((K, 8))
     u_buf = np.zeros((4, K))
-    f_buf = np.zeros((4, max(tf.shape[1], 1)))
+    f_buf = np.zeros((5, max(fdiag.shape[0], bt.shape[0], 1)))
     fv_buf = np.zeros(nv)
     in_loss = np.zeros(8, dtype=np.bool_)
     accelerations(
         X, V, 0.0, A, P, zr, zw_buf, K, kqq, kww, kqw, cq, shape_scale, a1,
         zp, php, pseg, kp, cp, n_seg, ns, slab_w2, slab_c,
-        n_fold, tf, fdiag, fold_j, fold_sign,
+        n_fold, fdiag, fold_j, fold_sign, bt, gss,
         nv, inv_mass, v_ptr, v_idx, kv, cv, fg, bc,
         c_h, wheel_x0, speed, radius, rough, theta0, irr, irr_dx, u_buf, f_buf, fv_buf,
     )  # fmt: skip
@@ -466,7 +476,7 @@ def run(
         accelerations(
             X, V, (step + 1) * dt, A, P, zr, zw_buf, K, kqq, kww, kqw, cq, shape_scale, a1,
             zp, php, pseg, kp, cp, n_seg, ns, slab_w2, slab_c,
-            n_fold, tf, fdiag, fold_j, fold_sign,
+            n_fold, fdiag, fold_j, fold_sign, bt, gss,
             nv, inv_mass, v_ptr, v_idx, kv, cv, fg, bc,
             c_h, wheel_x0, speed, radius, rough, theta0, irr, irr_dx, u_buf, f_buf, fv_buf,
         )  # fmt: skip

@@ -139,25 +139,45 @@ class CoupledSystem:
         return arrays
 
     def _fold_arrays(self, fold: bool) -> dict:
+        """Arrays of the pad-harmonic fold (see ``_kernels._pads_folded``)."""
         k = self.n_rail_modes
         n = self.aligned_pads if fold else None
+        n_slab = self.n_segments * self.n_slab_modes
         if n is None:
             return {
                 "n_fold": 0,
-                "tf": np.zeros((self.track.pad_x.size, 0)),
                 "fdiag": np.zeros(0),
                 "fold_j": np.zeros(k, dtype=np.int64),
                 "fold_sign": np.zeros(k),
+                "bt": np.zeros((0, 0)),
+                "gss": np.zeros((0, 0)),
             }
         j, sign = pad_harmonic_fold(k, n)
         m = min(k, n)  # harmonics that occur
         c = self.track.rail.shape_scale
         theta = np.pi * (np.arange(n) + 0.5) / n
-        tf = c * np.sin(np.outer(theta, np.arange(1, m + 1)))
+        t = c * np.sin(np.outer(theta, np.arange(1, m + 1)))  # (N, M)
         fdiag = np.full(m, c * c * n / 2)
         if m == n:
             fdiag[-1] = c * c * n  # T_{s,N} = c (−1)^s
-        return {"n_fold": n, "tf": tf, "fdiag": fdiag, "fold_j": j, "fold_sign": sign}
+        ns = self.n_slab_modes
+        phi = np.zeros((n, n_slab))  # slab shapes at the pads in global slab coordinates
+        for s in range(n):
+            o = self.track.pad_segment[s] * ns
+            phi[s, o : o + ns] = self.track.pad_slab_shapes[s]
+        gram = phi.T @ phi
+        gss = np.zeros((n_slab, ns))
+        for i in range(n_slab):
+            o = (i // ns) * ns
+            gss[i] = gram[i, o : o + ns]
+        return {
+            "n_fold": n,
+            "fdiag": fdiag,
+            "fold_j": j,
+            "fold_sign": sign,
+            "bt": phi.T @ t,
+            "gss": gss,
+        }
 
     # --- linear algebra shared by statics and the stability check -------------------------
     def stiffness(self) -> np.ndarray:
@@ -386,7 +406,7 @@ def run_compiled(
     order = [
         "K", "kqq", "kww", "kqw", "cq", "shape_scale", "a1",
         "zp", "php", "pseg", "kp", "cp", "n_seg", "ns", "slab_w2", "slab_c",
-        "n_fold", "tf", "fdiag", "fold_j", "fold_sign",
+        "n_fold", "fdiag", "fold_j", "fold_sign", "bt", "gss",
         "nv", "inv_mass", "v_ptr", "v_idx", "kv_val", "cv_val", "fg", "bc", "bb",
         "c_h", "wheel_x0", "speed", "radius", "rough", "theta0", "irr", "irr_dx",
     ]  # fmt: skip
