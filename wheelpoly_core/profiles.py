@@ -339,19 +339,231 @@ def closure_drift(spectrum: np.ndarray, n_samples: int, *, from_order: int) -> f
     return float(np.sum((np.conj(us) * xs).real) / den)
 
 
+def _closure_basis_gram(n_samples: int, orders: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Full-circle Gram matrix of the columns [1, cos(nθ_k), sin(nθ_k), k/N] (orders < N/2)
+    and the ramp column's DFT U at the orders (closed forms, no sum over the samples)."""
+    u = ramp_response(n_samples)
+    k = orders.shape[0]
+    g = np.zeros((2 * k + 2, 2 * k + 2))
+    g[0, 0] = n_samples
+    i = np.arange(1, 2 * k + 1)
+    g[i, i] = n_samples / 2.0
+    uo = u[orders]
+    # Σ (k/N)·1 = U_0, Σ (k/N)·cos = Re U_n, Σ (k/N)·sin = −Im U_n, Σ (k/N)² = (N−1)(2N−1)/6N
+    row = np.concatenate(([u[0].real], uo.real, -uo.imag))
+    g[-1, :-1] = row
+    g[:-1, -1] = row
+    g[-1, -1] = (n_samples - 1) * (2 * n_samples - 1) / (6.0 * n_samples)
+    return g, uo
+
+
+def masked_ramp_fit(
+    r_um: np.ndarray, spectrum: np.ndarray, orders: np.ndarray, mask: np.ndarray
+) -> tuple[float, np.ndarray]:
+    """Least-squares fit of δ·k/N + a Fourier series of *orders* to the samples outside *mask*.
+
+    Model r_k = c_0 + Σ_n (a_n cos nθ_k + b_n sin nθ_k) + δ·k/N, θ_k = 2πk/N, fitted to the
+    samples k ∉ mask.  Normal equations G c = b with G = AᵀA − A_mᵀA_m, where the full-circle
+    AᵀA and Aᵀr come in closed form and from the FFT (the ramp's inner products are its DFT
+    U_n, :func:`ramp_response`): the cost is O(K²·|mask|) for K orders, not a full lstsq.
+
+    Parameters
+    ----------
+    r_um : ndarray, shape (N,)
+        The record (drift still in) [µm].
+    spectrum : ndarray
+        ``numpy.fft.rfft(r_um)``.
+    orders : ndarray of int
+        Fourier orders of the periodic part (1 ≤ n < N/2; the mean is always included).
+    mask : ndarray of bool, shape (N,)
+        Samples left out (the dips).
+
+    Returns
+    -------
+    drift_um : float
+        δ [µm].
+    periodic_spectrum : ndarray
+        rfft of the fitted Fourier series (orders 0 and *orders*, zero elsewhere) [µm].
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        When the samples outside the mask leave the model undetermined.
+    """
+    r = np.asarray(r_um, dtype=float)
+    n = r.shape[0]
+    k = orders.shape[0]
+    g, _ = _closure_basis_gram(n, orders)
+    s = spectrum[orders]
+    b = np.concatenate(([spectrum[0].real], s.real, -s.imag, [np.arange(n) @ r / n]))
+    km = np.flatnonzero(mask)
+    ph = np.outer((2 * np.pi / n) * km, orders)
+    am = np.concatenate((np.ones((km.size, 1)), np.cos(ph), np.sin(ph), (km / n)[:, None]), axis=1)
+    g -= am.T @ am
+    b -= am.T @ r[km]
+    c = np.linalg.solve(g, b)
+    out = np.zeros(spectrum.shape[0], dtype=complex)
+    out[0] = n * c[0]
+    out[orders] = (n / 2.0) * (c[1 : k + 1] - 1j * c[k + 1 : 2 * k + 1])
+    return float(c[-1]), out
+
+
+def _first_at_or_above(resid: np.ndarray, i: int, level: float, step: int) -> int:
+    """Number of consecutive samples after *i* in direction *step* (±1, circular) below
+    *level*."""
+    n = resid.shape[0]
+    idx = (i + step * np.arange(1, n)) % n
+    above = resid[idx] >= level
+    return int(np.argmax(above)) if above.any() else n - 1
+
+
+def dip_support(resid_um: np.ndarray, threshold_um: float) -> np.ndarray | None:
+    """Samples covered by the dips of a residual (the closure fit leaves them out).
+
+    Each circular run below −threshold, of depth D, is covered over its haversine-equivalent
+    length from its width w_¼ below −D/4, L = w_¼/(1 − arccos(½)/π) = 1.5·w_¼, widened by
+    10 % + 3 samples on each side (the rule of :func:`wheelpoly_core.defects.detect_flats`).
+    None when no sample is below −threshold.
+    """
+    resid = np.asarray(resid_um, dtype=float)
+    n = resid.shape[0]
+    below = resid < -threshold_um
+    if not below.any():
+        return None
+    if below.all():
+        return np.ones(n, dtype=bool)
+    # circular runs of `below`, as (start, length)
+    edges = np.flatnonzero(below != np.roll(below, 1))
+    if not below[edges[0]]:
+        edges = np.roll(edges, -1)
+    mask = np.zeros(n, dtype=bool)
+    shape = 1.0 - np.arccos(0.5) / np.pi
+    for s, e in zip(edges[0::2], edges[1::2], strict=True):
+        idx = np.arange(s, s + (e - s) % n) % n
+        i_min = int(idx[np.argmin(resid[idx])])
+        level = 0.25 * float(resid[i_min])
+        left = _first_at_or_above(resid, i_min, level, -1)
+        right = _first_at_or_above(resid, i_min, level, 1)
+        centre = i_min + (right - left) / 2.0
+        half = 0.55 * (left + right + 1) / shape + 3.0
+        mask[np.arange(int(np.floor(centre - half)), int(np.ceil(centre + half)) + 1) % n] = True
+    return mask
+
+
+def _robust_sigma(x: np.ndarray) -> float:
+    """σ = 1.4826·MAD about the median."""
+    med = np.median(x)
+    return 1.4826 * float(np.median(np.abs(x - med)))
+
+
+def robust_closure_drift(
+    r_um: np.ndarray,
+    spectrum: np.ndarray | None = None,
+    *,
+    from_order: int = 60,
+    low_order: int = 20,
+    min_depth_um: float = 50.0,
+    k_sigma: float = 5.0,
+    iterations: int = 6,
+) -> tuple[float, np.ndarray | None]:
+    """Closure drift δ [µm] that a flat (a deep local dip) does not bias.
+
+    A flat is broadband: its continuum reaches the orders above *from_order* that
+    :func:`closure_drift` uses, and takes part of it for drift (0.58 mm of false drift for a
+    0.92 mm × 40 mm flat centred 7 mm from the start; 14 µm for the same flat mid-record).
+    So:
+
+    1. δ₀ = :func:`closure_drift` (exact for a band-limited profile);
+    2. residual e = (r − δ·k/N) − its orders 0 … *low_order* and its polygon lines
+       (:func:`wheelpoly_core.defects.polygon_lines`, orders up to *from_order*); dips are the
+       runs of e below −max(*min_depth_um*, *k_sigma*·σ), σ = 1.4826·MAD of e, covered as in
+       :func:`dip_support`.  No dip: δ₀ is returned unchanged;
+    3. δ is re-fitted with the dips left out (:func:`masked_ramp_fit`), jointly with the
+       periodic part: orders 0 … *from_order* when no dip covers the record's join (the
+       model of step 1, the jump at the join identifies δ), orders 0 … *low_order* plus the
+       polygon lines when one does (a series up to order 60 could mimic a step inside a gap of
+       ≈ 50 mm and leave δ undetermined; a series up to order 20 cannot, and δ is then
+       identified by the linear trend of the rest of the record);
+    4. steps 2–3 are repeated on the new residual (σ re-estimated outside the dips) until the
+       dips stop changing, at most *iterations* times.
+
+    Parameters
+    ----------
+    r_um : ndarray, shape (N,)
+        One revolution with its drift [µm].
+    spectrum : ndarray, optional
+        ``numpy.fft.rfft(r_um)`` if already computed.
+    from_order : int
+        Orders above this identify the drift in step 1; also the highest polygon line.
+    low_order : int
+        Orders of the smooth baseline used to find the dips.
+    min_depth_um, k_sigma : float
+        Dip threshold max(min_depth_um, k_sigma·σ) [µm] (as for flats).
+    iterations : int
+        At most this many masked fits.
+
+    Returns
+    -------
+    drift_um : float
+        δ [µm].
+    mask : ndarray of bool or None
+        The samples left out of the final fit (None: no dip, δ = δ₀).
+    """
+    from wheelpoly_core.defects import polygon_lines  # lazy: defects is a sibling module
+
+    r = np.asarray(r_um, dtype=float)
+    n = r.shape[0]
+    spec = np.fft.rfft(r) if spectrum is None else spectrum
+    u = ramp_response(n)
+    top = min(from_order, max(n // 4, 1))
+    low = min(low_order, top)
+    d = closure_drift(spec, n, from_order=top)
+    ps = spec - d * u
+    lines = polygon_lines(ps, n, low_order=low, max_order=top)
+    smooth = np.concatenate((np.arange(1, low + 1), lines)).astype(int)
+    full = np.arange(1, top + 1)
+    base = np.zeros_like(ps)
+    base[0] = ps[0]
+    base[smooth] = ps[smooth]
+    resid = np.fft.irfft(ps - base, n)
+    thr = max(min_depth_um, k_sigma * _robust_sigma(resid))
+    used = None
+    for i in range(iterations):
+        mask = dip_support(resid, thr)
+        if mask is None or 2 * int(mask.sum()) > n:
+            break  # no dip left (or dips over half the circle: nothing to fit outside)
+        if used is not None and np.array_equal(mask, used):
+            break  # converged
+        orders = smooth if (mask[0] or mask[-1]) else full
+        try:
+            d_new, periodic = masked_ramp_fit(r, spec, orders, mask)
+        except np.linalg.LinAlgError:
+            break  # keep the previous estimate
+        d, used = d_new, mask
+        resid = np.fft.irfft(spec - d * u - periodic, n)
+        if i == 0:
+            thr = max(min_depth_um, k_sigma * _robust_sigma(resid[~mask]))
+    return float(d), used
+
+
 def remove_closure(
-    r_um: np.ndarray, *, from_order: int = 60
+    r_um: np.ndarray, *, from_order: int = 60, robust: bool = True
 ) -> tuple[np.ndarray, float, np.ndarray]:
     """Remove the closure drift and the mean of a one-revolution record.
 
     Returns the periodic profile p_k = r_k − δ·k/N − mean, the drift δ [µm] (end-minus-start
-    mismatch over one circumference) and p's rfft (orders 0 … N//2).
-    See :func:`closure_drift` for the estimate.
+    mismatch over one circumference) and p's rfft (orders 0 … N//2).  δ is
+    :func:`robust_closure_drift` (default), or the plain spectral fit :func:`closure_drift`
+    with ``robust=False``; the two agree unless the record has a dip (a flat).
     """
     r = np.asarray(r_um, dtype=float)
-    n = r.shape[-1]
+    n = r.shape[0]
     spec = np.fft.rfft(r)
-    d = closure_drift(spec, n, from_order=min(from_order, max(n // 4, 1)))
+    top = min(from_order, max(n // 4, 1))
+    if robust:
+        d, _ = robust_closure_drift(r, spec, from_order=top)
+    else:
+        d = closure_drift(spec, n, from_order=top)
     spec = spec - d * ramp_response(n)
     spec[0] = 0.0
     p = np.fft.irfft(spec, n)
