@@ -57,17 +57,27 @@ def _rough():
 
 
 @pytest.mark.parametrize(
-    ("length", "rigid", "revolutions", "n_steps"),
-    [(36.54, False, 2.0, 400), (36.54, True, 2.0, 400), (70.56, False, 15.0, 250)],
+    ("length", "rigid", "n_modes", "revolutions", "n_steps"),
+    [
+        (36.54, False, None, 2.0, 400),  # 127 modes on 58 pads (3 kHz rule)
+        (36.54, True, None, 2.0, 400),
+        (36.54, False, 40, 2.0, 200),  # fewer modes than pads: M = K < N
+        (36.54, False, 120, 2.0, 200),  # mode 116 = 2N has a node at every pad
+        (70.56, False, None, 15.0, 250),  # the benchmark: 245 modes on 112 pads
+    ],
 )
-def test_folded_kernel_matches_general_kernel_and_numpy(length, rigid, revolutions, n_steps):
+def test_folded_kernel_matches_general_kernel_and_numpy(
+    length, rigid, n_modes, revolutions, n_steps
+):
     # Same aligned scenario three ways: folded numba kernel, general numba kernel (pad-shape
     # matrix), plain-numpy reference (pad-shape matrix, np.sin at the wheels).  Forces agree
     # to rtol 1e-10 of the peak; rail deflections and box accelerations likewise.  The
     # 70.56 m case has the benchmark's 245 modes (3 kHz rule): it also checks the kernel's
     # Chebyshev recurrence for the wheel shapes against np.sin over all of them.
     sc = Scenario().with_overrides({"track.rail_length": length, "track.rigid_slab": rigid})
-    system = build_system(sc, speed_kmh=300.0, revolutions=revolutions, roughness=_rough())
+    system = build_system(
+        sc, speed_kmh=300.0, revolutions=revolutions, roughness=_rough(), n_rail_modes=n_modes
+    )
     assert system.aligned_pads == round(length / 0.63)
     assert system.kernel_arrays()["n_fold"] > 0 and system.kernel_arrays(False)["n_fold"] == 0
     x0, v0, _ = initial_state(system)
