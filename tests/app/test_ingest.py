@@ -175,3 +175,18 @@ def test_json_ready_turns_non_finite_and_numpy_into_plain_json():
     assert _json_ready(plain) is plain  # already strict JSON: untouched
     got = _json_ready({"x": float("nan"), "y": np.float64(2.5), "z": np.arange(2)})
     assert got == {"x": None, "y": 2.5, "z": [0, 1]}
+
+
+def test_stored_measurements_are_immutable_cacheable(client, auth):
+    body = _upload(client, auth, profile_csv()).json()
+    h = auth("reader")
+    r = client.get(f"{URL}/{body['id']}", headers=h)
+    etag = r.headers["etag"]
+    assert etag == f'"{body["content_hash"][:32]}"'
+    assert "immutable" in r.headers["cache-control"]
+    again = client.get(f"{URL}/{body['id']}", headers=h | {"If-None-Match": etag})
+    assert again.status_code == 304 and again.content == b""
+    rid = _rec(client, auth, recording_csv()).json()["id"]
+    r = client.get(f"{REC_URL}/{rid}", headers=h)
+    assert client.get(f"{REC_URL}/{rid}", headers=h | {"If-None-Match": r.headers["etag"]}
+                      ).status_code == 304  # fmt: skip

@@ -11,7 +11,7 @@ import io
 import json
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Path, Request, Response
+from fastapi import APIRouter, Header, Path, Request, Response
 from fastapi.concurrency import run_in_threadpool
 from fastapi.exceptions import RequestValidationError
 from pydantic import BaseModel, ValidationError
@@ -349,20 +349,49 @@ async def upload_recording(
     return out
 
 
-@router.get("/profiles/{profile_id}", response_model=ProfileOut, dependencies=[Reader])
-def get_profile(profile_id: IdPath, session: SessionDep):
+#: Stored measurements never change: their ETag is the content hash, cacheable for a day.
+IMMUTABLE = "private, max-age=86400, immutable"
+_304 = {304: {"description": "not modified (If-None-Match matched the ETag)"}}
+
+
+def _cached(record, response: Response, if_none_match: str | None) -> Response | None:
+    etag = f'"{record.content_hash[:32]}"'
+    response.headers["ETag"] = etag
+    response.headers["Cache-Control"] = IMMUTABLE
+    if if_none_match and etag in (t.strip().removeprefix("W/") for t in if_none_match.split(",")):
+        return Response(status_code=304, headers={"ETag": etag, "Cache-Control": IMMUTABLE})
+    return None
+
+
+@router.get(
+    "/profiles/{profile_id}", response_model=ProfileOut, dependencies=[Reader], responses=_304
+)
+def get_profile(
+    profile_id: IdPath,
+    session: SessionDep,
+    response: Response,
+    if_none_match: Annotated[str | None, Header()] = None,
+):
     p = repo.get_profile(session, profile_id)
     if p is None:
         raise Problem(
             404, f"no profile {profile_id}", errors=[field_error("profile_id", "unknown")]
         )
-    return profile_out(p)
+    return _cached(p, response, if_none_match) or profile_out(p)
 
 
 @router.get(
-    "/axlebox-recordings/{recording_id}", response_model=RecordingOut, dependencies=[Reader]
+    "/axlebox-recordings/{recording_id}",
+    response_model=RecordingOut,
+    dependencies=[Reader],
+    responses=_304,
 )
-def get_recording(recording_id: IdPath, session: SessionDep):
+def get_recording(
+    recording_id: IdPath,
+    session: SessionDep,
+    response: Response,
+    if_none_match: Annotated[str | None, Header()] = None,
+):
     r = repo.get_recording(session, recording_id)
     if r is None:
         raise Problem(
@@ -370,4 +399,4 @@ def get_recording(recording_id: IdPath, session: SessionDep):
             f"no axle-box recording {recording_id}",
             errors=[field_error("recording_id", "unknown")],
         )
-    return recording_out(r)
+    return _cached(r, response, if_none_match) or recording_out(r)
