@@ -421,8 +421,9 @@ def dip_support(resid_um: np.ndarray, threshold_um: float) -> np.ndarray | None:
     """Samples covered by the dips of a residual (the closure fit leaves them out).
 
     Each circular run below −threshold, of depth D, is covered over its haversine-equivalent
-    length from its width w_¼ below −D/4, L = w_¼/(1 − arccos(½)/π) = 1.5·w_¼, widened by
-    10 % + 3 samples on each side (the rule of :func:`wheelpoly_core.defects.detect_flats`).
+    length from its width w_¼ below −D/4, L = w_¼/(1 − arccos(½)/π) = 1.5·w_¼, i.e. over
+    its centre ± (0.55·L + 3) samples: 5 % of L + 3 samples to spare on each side (the rule of
+    :func:`wheelpoly_core.defects.detect_flats`).
     None when no sample is below −threshold.
     """
     resid = np.asarray(resid_um, dtype=float)
