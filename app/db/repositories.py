@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 from sqlalchemy import func, select
 from sqlalchemy.exc import IntegrityError
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import Session, selectinload
 
 from app.db import samples as sample_codec
 from app.db.models import (
@@ -85,7 +85,12 @@ def get_or_create_wheel(
 
 
 def list_wheels(session: Session, trainset: str | None = None) -> list[Wheel]:
-    stmt = select(Wheel).order_by(Wheel.trainset, Wheel.car, Wheel.axle, Wheel.side)
+    """Wheels in position order, their health loaded in the same round trip (no N+1)."""
+    stmt = (
+        select(Wheel)
+        .options(selectinload(Wheel.health))
+        .order_by(Wheel.trainset, Wheel.car, Wheel.axle, Wheel.side)
+    )
     if trainset:
         stmt = stmt.where(Wheel.trainset == trainset)
     return list(session.scalars(stmt))
