@@ -1,9 +1,12 @@
 """Benchmark of the time-domain engine (issue 5).
 
-One 15-revolution run at 300 km/h: both rails 70 m (≥ 60 m; the car spans 20 m and rolls
-40.5 m, with 4 m end margins), rail modes by the 3 kHz rule, four flexible wheelsets, slab
-on CAM, Δt = 2e-5 s, order-20 roughness of 0.05 mm on the leading wheelset.  Prints the
-wall time of the compiled kernel (compilation and statics excluded, reported separately),
+One 15-revolution run at 300 km/h: both rails 70.56 m = 112 bays of 0.63 m (≥ 60 m; the
+car spans 20 m and rolls 40.5 m, with 4 m end margins; the length is a whole number of bays
+so the pads lie on the rail's half-bay grid and the kernel uses the exact pad-harmonic
+fold), rail modes by the 3 kHz rule, four flexible wheelsets, slab on CAM, Δt = 2e-5 s,
+order-20 roughness of 0.05 mm on the leading wheelset.  Prints the wall time of the
+compiled kernel (compilation and statics excluded, reported separately), the same kernel
+with the general pad-shape matrix (``fold=False``, what any other rail length gets),
 simulated seconds per wall second, and the plain-numpy kernel on the same configuration in
 the same run: the numpy kernel runs only ``NUMPY_STEPS`` steps and its time is extrapolated
 linearly to the full step count (the per-step cost is constant).
@@ -31,10 +34,11 @@ from wheelpoly_core.sim.integrate import (  # noqa: E402
 
 NUMPY_STEPS = 1500
 REPEATS = 3
+RAIL_LENGTH = 70.56  # 112 x 0.63 m: aligned pad grid
 
 
 def main() -> None:
-    scenario = Scenario().with_overrides({"track.rail_length": 70.0})
+    scenario = Scenario().with_overrides({"track.rail_length": RAIL_LENGTH})
     r = harmonic(20, 5e-5)
     rough = wheel_roughness({"1L": r, "1R": r})
     t0 = time.perf_counter()
@@ -44,13 +48,18 @@ def main() -> None:
     t0 = time.perf_counter()
     run_compiled(system, x0.copy(), v0.copy(), n_steps=1)  # compile or load from cache
     t_compile = time.perf_counter() - t0
-    walls, cpus = [], []
+    walls = {True: [], False: []}
+    cpus = {True: [], False: []}
     for _ in range(REPEATS):
-        c0 = time.process_time()
-        outs, wall = run_compiled(system, x0.copy(), v0.copy())
-        cpus.append(time.process_time() - c0)
-        walls.append(wall)
-    wall = min(walls)
+        for fold in (True, False):  # interleaved: the machine is shared
+            c0 = time.process_time()
+            outs_f, wall_f = run_compiled(system, x0.copy(), v0.copy(), fold=fold)
+            cpus[fold].append(time.process_time() - c0)
+            walls[fold].append(wall_f)
+            if fold:
+                outs = outs_f
+    wall, wall_gen = min(walls[True]), min(walls[False])
+    cpu, cpu_gen = min(cpus[True]), min(cpus[False])
     sim_t = system.n_steps * scenario.numerics.dt
     t0, c0 = time.perf_counter(), time.process_time()
     run_numpy(system, x0.copy(), v0.copy(), NUMPY_STEPS)
@@ -66,21 +75,28 @@ def main() -> None:
     )
     print(f"  steps: {system.n_steps} x dt {scenario.numerics.dt:g} s = {sim_t:.4f} s simulated")
     print(f"  setup (matrices + statics): {t_setup:.2f} s; compile/cache load: {t_compile:.2f} s")
+    folded = "pad-harmonic fold" if system.aligned_pads else "NOT aligned: general matrix"
     print(
-        f"  numba kernel: {wall:.3f} s per 15-revolution run (best of {REPEATS}: "
-        + ", ".join(f"{w:.3f}" for w in walls)
+        f"  numba kernel ({folded}): {wall:.3f} s per 15-revolution run (best of {REPEATS}: "
+        + ", ".join(f"{w:.3f}" for w in walls[True])
         + f"), {sim_t / wall:.3f} simulated s per wall s"
+    )
+    print(
+        f"  numba kernel (general pad-shape matrix): {wall_gen:.3f} s (best of {REPEATS}: "
+        + ", ".join(f"{w:.3f}" for w in walls[False])
+        + ")"
     )
     print(
         f"  numpy kernel: {t_np:.2f} s per run (extrapolated from {NUMPY_STEPS} steps), "
         f"{sim_t / t_np:.4f} simulated s per wall s"
     )
     print(
-        f"  CPU time (process_time; the machine is shared): numba {min(cpus):.3f} s, "
-        f"numpy {c_np:.2f} s"
+        f"  CPU time (process_time; the machine is shared): numba {cpu:.3f} s "
+        f"(general {cpu_gen:.3f} s), numpy {c_np:.2f} s"
     )
     print(
-        f"  speed-up numba/numpy: {t_np / wall:.1f}x wall, {c_np / min(cpus):.1f}x CPU   "
+        f"  speed-up numba/numpy: {t_np / wall:.1f}x wall, {c_np / cpu:.1f}x CPU "
+        f"(general matrix: {t_np / wall_gen:.1f}x wall, {c_np / cpu_gen:.1f}x CPU)   "
         "(targets: <= 1.0 s, >= 20x)"
     )
     print(f"  load average at the end: {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")

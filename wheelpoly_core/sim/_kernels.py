@@ -11,7 +11,9 @@ engineering. Int. J. Numer. Meth. Engng 39, 4199-4214]:
 
 (ψ = φ = 0 on the first step).  For ψ = φ = 1/2 an undamped mode is stable for ωΔt ≤ 2.
 :func:`accelerations` evaluates f: rail modal forces, pad forces gathered/scattered through
-the mode-shape matrix at the pads, slab modes, nonlinear Hertz contact at the moving wheels
+the mode-shape matrix at the pads (:func:`_pads_general`) or, when the pads lie on the rail's
+half-bay grid, through the exact pad-harmonic fold (:func:`_pads_folded`), slab modes,
+nonlinear Hertz contact at the moving wheels
 (rail shapes at the wheel evaluated by the Chebyshev recurrence
 sin((k+1)θ) = 2 cos θ sin(kθ) − sin((k−1)θ)), and the linear vehicle.
 ``integrate.py`` holds a plain-numpy transcription of the same step (test reference).
