@@ -339,22 +339,49 @@ def closure_drift(spectrum: np.ndarray, n_samples: int, *, from_order: int) -> f
     return float(np.sum((np.conj(us) * xs).real) / den)
 
 
-def _closure_basis_gram(n_samples: int, orders: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Full-circle Gram matrix of the columns [1, cos(nθ_k), sin(nθ_k), k/N] (orders < N/2)
-    and the ramp column's DFT U at the orders (closed forms, no sum over the samples)."""
+@lru_cache(maxsize=16)
+def _unit_circle(n_samples: int) -> np.ndarray:
+    """e^{2πij/N}, j = 0 … N−1 (a table: indexing is cheaper than exp)."""
+    t = np.exp((2j * np.pi / n_samples) * np.arange(n_samples))
+    t.setflags(write=False)
+    return t
+
+
+@lru_cache(maxsize=32)
+def _closure_basis_gram(n_samples: int, orders: tuple[int, ...]) -> np.ndarray:
+    """Full-circle Gram matrix of the columns [1, cos(nθ_k), sin(nθ_k), k/N] (orders < N/2),
+    in closed form (no sum over the samples)."""
     u = ramp_response(n_samples)
-    k = orders.shape[0]
+    k = len(orders)
     g = np.zeros((2 * k + 2, 2 * k + 2))
     g[0, 0] = n_samples
     i = np.arange(1, 2 * k + 1)
     g[i, i] = n_samples / 2.0
-    uo = u[orders]
+    uo = u[list(orders)]
     # Σ (k/N)·1 = U_0, Σ (k/N)·cos = Re U_n, Σ (k/N)·sin = −Im U_n, Σ (k/N)² = (N−1)(2N−1)/6N
     row = np.concatenate(([u[0].real], uo.real, -uo.imag))
     g[-1, :-1] = row
     g[:-1, -1] = row
     g[-1, -1] = (n_samples - 1) * (2 * n_samples - 1) / (6.0 * n_samples)
-    return g, uo
+    g.setflags(write=False)
+    return g
+
+
+@lru_cache(maxsize=16)
+def _closure_kernel(n_samples: int, from_order: int) -> np.ndarray:
+    """Weights w with :func:`closure_drift` (rfft(x), N, from_order) = w·x for any record x.
+
+    w_k = Σ_{n in band} Re(U_n e^{2πikn/N}) / Σ|U_n|² = (N/2)·irfft(U·[n in band])_k / Σ|U_n|²
+    (the band excludes orders 0 and N/2, so irfft's weights are 2/N for every term).
+    """
+    u = ramp_response(n_samples)
+    sel = slice(from_order + 1, n_samples // 2 + (n_samples % 2))
+    y = np.zeros_like(u)
+    y[sel] = u[sel]
+    den = float(np.sum(np.abs(u[sel]) ** 2))
+    w = np.zeros(n_samples) if den == 0.0 else np.fft.irfft(y, n_samples) * (n_samples / 2) / den
+    w.setflags(write=False)
+    return w
 
 
 def masked_ramp_fit(
@@ -393,13 +420,17 @@ def masked_ramp_fit(
     r = np.asarray(r_um, dtype=float)
     n = r.shape[0]
     k = orders.shape[0]
-    g, _ = _closure_basis_gram(n, orders)
+    g = _closure_basis_gram(n, tuple(int(o) for o in orders))
     s = spectrum[orders]
     b = np.concatenate(([spectrum[0].real], s.real, -s.imag, [np.arange(n) @ r / n]))
     km = np.flatnonzero(mask)
-    ph = np.outer((2 * np.pi / n) * km, orders)
-    am = np.concatenate((np.ones((km.size, 1)), np.cos(ph), np.sin(ph), (km / n)[:, None]), axis=1)
-    g -= am.T @ am
+    e = _unit_circle(n)[np.outer(km, orders) % n]  # e^{2πi·k·n/N}
+    am = np.empty((km.size, 2 * k + 2))
+    am[:, 0] = 1.0
+    am[:, 1 : k + 1] = e.real
+    am[:, k + 1 : 2 * k + 1] = e.imag
+    am[:, -1] = km / n
+    g = g - am.T @ am
     b -= am.T @ r[km]
     c = np.linalg.solve(g, b)
     out = np.zeros(spectrum.shape[0], dtype=complex)
@@ -408,13 +439,18 @@ def masked_ramp_fit(
     return float(c[-1]), out
 
 
-def _first_at_or_above(resid: np.ndarray, i: int, level: float, step: int) -> int:
+def _first_at_or_above(resid: np.ndarray, i: int, level: float, step: int, chunk: int = 32) -> int:
     """Number of consecutive samples after *i* in direction *step* (±1, circular) below
-    *level*."""
+    *level* (searched in chunks: a dip is short)."""
     n = resid.shape[0]
-    idx = (i + step * np.arange(1, n)) % n
-    above = resid[idx] >= level
-    return int(np.argmax(above)) if above.any() else n - 1
+    done = 0
+    while done < n - 1:
+        idx = (i + step * (done + 1 + np.arange(chunk))) % n
+        above = resid[idx] >= level
+        if above.any():
+            return min(done + int(np.argmax(above)), n - 1)
+        done += chunk
+    return n - 1
 
 
 def dip_support(resid_um: np.ndarray, threshold_um: float) -> np.ndarray | None:
@@ -452,9 +488,10 @@ def dip_support(resid_um: np.ndarray, threshold_um: float) -> np.ndarray | None:
 
 
 def _robust_sigma(x: np.ndarray) -> float:
-    """σ = 1.4826·MAD about the median."""
-    med = np.median(x)
-    return 1.4826 * float(np.median(np.abs(x - med)))
+    """σ = 1.4826·MAD about the median (upper middle value for an even size)."""
+    h = x.shape[0] // 2
+    med = np.partition(x, h)[h]
+    return 1.4826 * float(np.partition(np.abs(x - med), h)[h])
 
 
 def robust_closure_drift(
@@ -466,6 +503,7 @@ def robust_closure_drift(
     min_depth_um: float = 50.0,
     k_sigma: float = 5.0,
     iterations: int = 6,
+    tol_um: float = 0.05,
 ) -> tuple[float, np.ndarray | None]:
     """Closure drift δ [µm] that a flat (a deep local dip) does not bias.
 
@@ -486,7 +524,7 @@ def robust_closure_drift(
        ≈ 50 mm and leave δ undetermined; a series up to order 20 cannot, and δ is then
        identified by the linear trend of the rest of the record);
     4. steps 2–3 are repeated on the new residual (σ re-estimated outside the dips) until the
-       dips stop changing, at most *iterations* times.
+       dips stop changing or δ moves by less than *tol_um*, at most *iterations* times.
 
     Parameters
     ----------
@@ -502,6 +540,8 @@ def robust_closure_drift(
         Dip threshold max(min_depth_um, k_sigma·σ) [µm] (as for flats).
     iterations : int
         At most this many masked fits.
+    tol_um : float
+        Stop when δ changes by less than this between two fits [µm].
 
     Returns
     -------
@@ -518,30 +558,40 @@ def robust_closure_drift(
     u = ramp_response(n)
     top = min(from_order, max(n // 4, 1))
     low = min(low_order, top)
-    d = closure_drift(spec, n, from_order=top)
+    d0 = d = closure_drift(spec, n, from_order=top)
     ps = spec - d * u
     lines = polygon_lines(ps, n, low_order=low, max_order=top)
     smooth = np.concatenate((np.arange(1, low + 1), lines)).astype(int)
-    full = np.arange(1, top + 1)
     base = np.zeros_like(ps)
     base[0] = ps[0]
     base[smooth] = ps[smooth]
     resid = np.fft.irfft(ps - base, n)
     thr = max(min_depth_um, k_sigma * _robust_sigma(resid))
     used = None
+    d_prev = d
     for i in range(iterations):
         mask = dip_support(resid, thr)
         if mask is None or 2 * int(mask.sum()) > n:
             break  # no dip left (or dips over half the circle: nothing to fit outside)
         if used is not None and np.array_equal(mask, used):
             break  # converged
-        orders = smooth if (mask[0] or mask[-1]) else full
         try:
-            d_new, periodic = masked_ramp_fit(r, spec, orders, mask)
+            d_low, periodic = masked_ramp_fit(r, spec, smooth, mask)
         except np.linalg.LinAlgError:
             break  # keep the previous estimate
-        d, used = d_new, mask
-        resid = np.fft.irfft(spec - d * u - periodic, n)
+        resid = np.fft.irfft(spec - d_low * u - periodic, n)
+        used = mask
+        if mask[0] or mask[-1]:
+            d = d_low  # a dip covers the join: the jump is hidden, the trend identifies δ
+        else:
+            # the jump at the join is in view: the spectral fit of step 1 on the spectrum
+            # without the dips (the residual inside the mask is the dips' estimate)
+            # (linear in the record: = δ₀ − w·dips, with w the weights of closure_drift)
+            km = np.flatnonzero(mask)
+            d = d0 - float(_closure_kernel(n, top)[km] @ resid[km])
+        if i > 0 and abs(d - d_prev) <= tol_um:
+            break  # δ settled: a sample more or less in the mask no longer moves it
+        d_prev = d
         if i == 0:
             thr = max(min_depth_um, k_sigma * _robust_sigma(resid[~mask]))
     return float(d), used
