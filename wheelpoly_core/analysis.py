@@ -10,7 +10,8 @@ Pipeline (each step in its own module):
    cubic-spline resampling over exactly C (``circumference_mm`` given, or a longer record
    trimmed to 2πR);
 4. closure: the linear drift δ·k/N and the mean are removed
-   (:func:`~wheelpoly_core.profiles.remove_closure`);
+   (:func:`~wheelpoly_core.profiles.remove_closure`; δ is re-fitted with the dips left out,
+   so a flat is not taken for drift);
 5. order spectrum, order 1 apart, dominant order in ``band``, peak-to-peak with and without
    order 1, flats on the order-1-removed profile, one-third-octave spectrum (optionally after
    curvature processing), and ``oor_mm`` = peak-to-peak radius deviation [mm] (order 1
@@ -294,7 +295,7 @@ def analyze_profile(
     m = round(c / dx) if resample else profile.n_samples
     processing: dict[str, Any] = {
         "closure": {
-            "method": "ramp fitted to orders above",
+            "method": "ramp fitted to orders above, re-fitted without the dips",
             "from_order": max(closure_from_order, max_order),
         },
         "resampled": bool(resample),

@@ -340,6 +340,14 @@ def closure_drift(spectrum: np.ndarray, n_samples: int, *, from_order: int) -> f
 
 
 @lru_cache(maxsize=16)
+def _unit_ramp(n_samples: int) -> np.ndarray:
+    """k/N, k = 0 … N−1."""
+    t = np.arange(n_samples) / n_samples
+    t.setflags(write=False)
+    return t
+
+
+@lru_cache(maxsize=16)
 def _unit_circle(n_samples: int) -> np.ndarray:
     """e^{2πij/N}, j = 0 … N−1 (a table: indexing is cheaper than exp)."""
     t = np.exp((2j * np.pi / n_samples) * np.arange(n_samples))
@@ -420,9 +428,9 @@ def masked_ramp_fit(
     r = np.asarray(r_um, dtype=float)
     n = r.shape[0]
     k = orders.shape[0]
-    g = _closure_basis_gram(n, tuple(int(o) for o in orders))
+    g = _closure_basis_gram(n, tuple(orders.tolist()))
     s = spectrum[orders]
-    b = np.concatenate(([spectrum[0].real], s.real, -s.imag, [np.arange(n) @ r / n]))
+    b = np.concatenate(([spectrum[0].real], s.real, -s.imag, [_unit_ramp(n) @ r]))
     km = np.flatnonzero(mask)
     e = _unit_circle(n)[np.outer(km, orders) % n]  # e^{2πi·k·n/N}
     am = np.empty((km.size, 2 * k + 2))

@@ -166,3 +166,12 @@ def test_real_records_drift_is_the_end_mismatch(shared_reference):
     diffs = np.abs(diffs)
     assert diffs.max() <= 15.0
     assert np.median(diffs) <= 5.0
+
+
+@pytest.mark.parametrize("n", [2880, 2877])
+def test_closure_kernel_is_the_spectral_fit(n):
+    """The time-domain weights reproduce closure_drift for any record (linearity)."""
+    x = np.random.default_rng(5).normal(0, 10, n) + 4.0 * np.arange(n) / n
+    w = profiles._closure_kernel(n, 60)
+    d = profiles.closure_drift(np.fft.rfft(x), n, from_order=60)
+    assert w @ x == pytest.approx(d, abs=1e-9)
