@@ -512,6 +512,7 @@ def robust_closure_drift(
     k_sigma: float = 5.0,
     iterations: int = 6,
     tol_um: float = 0.05,
+    first_pass: float = 0.5,
 ) -> tuple[float, np.ndarray | None]:
     """Closure drift δ [µm] that a flat (a deep local dip) does not bias.
 
@@ -524,7 +525,8 @@ def robust_closure_drift(
     2. residual e = (r − δ·k/N) − its orders 0 … *low_order* and its polygon lines
        (:func:`wheelpoly_core.defects.polygon_lines`, orders up to *from_order*); dips are the
        runs of e below −max(*min_depth_um*, *k_sigma*·σ), σ = 1.4826·MAD of e, covered as in
-       :func:`dip_support`.  No dip: δ₀ is returned unchanged;
+       :func:`dip_support` (the first search at *first_pass* times that threshold).  No dip:
+       δ₀ is returned unchanged;
     3. δ is re-fitted with the dips left out (:func:`masked_ramp_fit`), jointly with the
        periodic part: orders 0 … *from_order* when no dip covers the record's join (the
        model of step 1, the jump at the join identifies δ), orders 0 … *low_order* plus the
@@ -550,6 +552,10 @@ def robust_closure_drift(
         At most this many masked fits.
     tol_um : float
         Stop when δ changes by less than this between two fits [µm].
+    first_pass : float
+        The first search for dips uses this fraction of the threshold (δ₀'s error can hide
+        part of a shallow flat at the join); candidates not confirmed at the full threshold
+        after one fit are dropped and δ₀ is returned.
 
     Returns
     -------
@@ -578,7 +584,11 @@ def robust_closure_drift(
     used = None
     d_prev = d
     for i in range(iterations):
-        mask = dip_support(resid, thr)
+        # first pass at half the threshold: δ₀'s error is a step at the join that can lift a
+        # shallow flat there above −thr (a 60 µm flat 7 mm from the start: δ₀ 50 µm off)
+        mask = dip_support(resid, thr if i else first_pass * thr)
+        if mask is None and i == 1:
+            return float(d0), None  # the candidates of the first pass were not dips
         if mask is None or 2 * int(mask.sum()) > n:
             break  # no dip left (or dips over half the circle: nothing to fit outside)
         if used is not None and np.array_equal(mask, used):

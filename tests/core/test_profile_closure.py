@@ -175,3 +175,16 @@ def test_closure_kernel_is_the_spectral_fit(n):
     w = profiles._closure_kernel(n, 60)
     d = profiles.closure_drift(np.fft.rfft(x), n, from_order=60)
     assert w @ x == pytest.approx(d, abs=1e-9)
+
+
+@pytest.mark.parametrize("centre", [0.0, 7.0, 2870.0])
+@pytest.mark.parametrize("depth_mm", [0.06, 0.1, 0.2])
+def test_shallow_flat_at_the_join(centre, depth_mm):
+    """A 30 mm flat just above the 50 µm threshold: the plain fit is up to 50 µm off, which
+    lifts the flat above the threshold; the half-threshold first pass still finds it.
+    1 µm noise: drift within 3 µm."""
+    rng = np.random.default_rng(int(1000 * depth_mm + centre))
+    r = circular_flat(centre, 30.0, depth_mm) + 20.0 * X / N + rng.normal(0.0, 1.0, N)
+    d, mask = profiles.robust_closure_drift(r)
+    assert d == pytest.approx(20.0, abs=3.0)
+    assert mask is not None and mask[int(centre) % N]
