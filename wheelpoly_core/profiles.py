@@ -348,34 +348,6 @@ def _unit_ramp(n_samples: int) -> np.ndarray:
 
 
 @lru_cache(maxsize=16)
-def _unit_circle(n_samples: int) -> np.ndarray:
-    """e^{2πij/N}, j = 0 … N−1 (a table: indexing is cheaper than exp)."""
-    t = np.exp((2j * np.pi / n_samples) * np.arange(n_samples))
-    t.setflags(write=False)
-    return t
-
-
-@lru_cache(maxsize=32)
-def _closure_basis_gram(n_samples: int, orders: tuple[int, ...]) -> np.ndarray:
-    """Full-circle Gram matrix of the columns [1, cos(nθ_k), sin(nθ_k), k/N] (orders < N/2),
-    in closed form (no sum over the samples)."""
-    u = ramp_response(n_samples)
-    k = len(orders)
-    g = np.zeros((2 * k + 2, 2 * k + 2))
-    g[0, 0] = n_samples
-    i = np.arange(1, 2 * k + 1)
-    g[i, i] = n_samples / 2.0
-    uo = u[list(orders)]
-    # Σ (k/N)·1 = U_0, Σ (k/N)·cos = Re U_n, Σ (k/N)·sin = −Im U_n, Σ (k/N)² = (N−1)(2N−1)/6N
-    row = np.concatenate(([u[0].real], uo.real, -uo.imag))
-    g[-1, :-1] = row
-    g[:-1, -1] = row
-    g[-1, -1] = (n_samples - 1) * (2 * n_samples - 1) / (6.0 * n_samples)
-    g.setflags(write=False)
-    return g
-
-
-@lru_cache(maxsize=16)
 def _closure_kernel(n_samples: int, from_order: int) -> np.ndarray:
     """Weights w with :func:`closure_drift` (rfft(x), N, from_order) = w·x for any record x.
 
@@ -398,9 +370,17 @@ def masked_ramp_fit(
     """Least-squares fit of δ·k/N + a Fourier series of *orders* to the samples outside *mask*.
 
     Model r_k = c_0 + Σ_n (a_n cos nθ_k + b_n sin nθ_k) + δ·k/N, θ_k = 2πk/N, fitted to the
-    samples k ∉ mask.  Normal equations G c = b with G = AᵀA − A_mᵀA_m, where the full-circle
-    AᵀA and Aᵀr come in closed form and from the FFT (the ramp's inner products are its DFT
-    U_n, :func:`ramp_response`): the cost is O(K²·|mask|) for K orders, not a full lstsq.
+    samples k ∉ mask (weights w_k = 1 outside, 0 inside).  The normal equations G c = b are
+    built from FFTs, without a design matrix: with W_j = Σ w_k e^{−ijθ_k}, C_j = Re W_j,
+    S_j = −Im W_j (C_{−j} = C_j, S_{−j} = −S_j),
+
+        Σ w cos aθ cos bθ = ½(C_{a−b} + C_{a+b}),   Σ w sin aθ sin bθ = ½(C_{a−b} − C_{a+b}),
+        Σ w cos aθ sin bθ = ½(S_{a+b} − S_{a−b}),
+
+    the ramp's products from the FFT of w·k/N, and b from the FFT of w·r (the record's
+    spectrum minus that of the masked samples).  G is solved by Cholesky.  No matrix product
+    or LU of the threaded BLAS: on a busy machine those took up to 30 ms for this 42 × 42
+    system.
 
     Parameters
     ----------
@@ -409,7 +389,7 @@ def masked_ramp_fit(
     spectrum : ndarray
         ``numpy.fft.rfft(r_um)``.
     orders : ndarray of int
-        Fourier orders of the periodic part (1 ≤ n < N/2; the mean is always included).
+        Fourier orders of the periodic part (1 ≤ n, 2n ≤ N/2; the mean is always included).
     mask : ndarray of bool, shape (N,)
         Samples left out (the dips).
 
@@ -425,25 +405,42 @@ def masked_ramp_fit(
     numpy.linalg.LinAlgError
         When the samples outside the mask leave the model undetermined.
     """
+    from scipy.linalg import cho_factor, cho_solve
+
     r = np.asarray(r_um, dtype=float)
     n = r.shape[0]
     k = orders.shape[0]
-    g = _closure_basis_gram(n, tuple(orders.tolist()))
-    s = spectrum[orders]
-    b = np.concatenate(([spectrum[0].real], s.real, -s.imag, [_unit_ramp(n) @ r]))
-    km = np.flatnonzero(mask)
-    e = _unit_circle(n)[np.outer(km, orders) % n]  # e^{2πi·k·n/N}
-    am = np.empty((km.size, 2 * k + 2))
-    am[:, 0] = 1.0
-    am[:, 1 : k + 1] = e.real
-    am[:, k + 1 : 2 * k + 1] = e.imag
-    am[:, -1] = km / n
-    g = g - am.T @ am
-    b -= am.T @ r[km]
-    c = np.linalg.solve(g, b)
-    out = np.zeros(spectrum.shape[0], dtype=complex)
+    w = (~np.asarray(mask, dtype=bool)).astype(float)
+    ramp = _unit_ramp(n)
+    wf, vf, rm = np.fft.rfft(np.stack((w, w * ramp, np.where(w == 0.0, r, 0.0))), axis=-1)
+    cj, sj = wf.real, -wf.imag  # C_j, S_j for j = 0 … N/2
+    rf = spectrum - rm  # rfft(w·r)
+    o = np.asarray(orders, dtype=int)
+    dif = o[:, None] - o[None, :]
+    add = o[:, None] + o[None, :]
+    ad = np.abs(dif)
+    c_dif, s_dif = cj[ad], np.sign(dif) * sj[ad]
+    c_add, s_add = cj[add], sj[add]
+    g = np.empty((2 * k + 2, 2 * k + 2))
+    cs = slice(1, k + 1)
+    ss = slice(k + 1, 2 * k + 1)
+    g[0, 0] = cj[0]
+    g[0, cs] = g[cs, 0] = cj[o]
+    g[0, ss] = g[ss, 0] = sj[o]
+    g[cs, cs] = 0.5 * (c_dif + c_add)
+    g[ss, ss] = 0.5 * (c_dif - c_add)
+    g[cs, ss] = 0.5 * (s_add - s_dif)  # row a (cos), column b (sin)
+    g[ss, cs] = g[cs, ss].T
+    # ramp column: Σ w (k/N)·1, Σ w (k/N) cos, Σ w (k/N) sin, Σ w (k/N)²
+    ramp_row = np.concatenate(([vf[0].real], vf[o].real, -vf[o].imag))
+    g[-1, :-1] = ramp_row
+    g[:-1, -1] = ramp_row
+    g[-1, -1] = float(np.sum(w * ramp * ramp))
+    b = np.concatenate(([rf[0].real], rf[o].real, -rf[o].imag, [float(np.sum(w * ramp * r))]))
+    c = cho_solve(cho_factor(g, check_finite=False), b, check_finite=False)
+    out = np.zeros(n // 2 + 1, dtype=complex)
     out[0] = n * c[0]
-    out[orders] = (n / 2.0) * (c[1 : k + 1] - 1j * c[k + 1 : 2 * k + 1])
+    out[o] = (n / 2.0) * (c[cs] - 1j * c[ss])
     return float(c[-1]), out
 
 
@@ -461,14 +458,17 @@ def _first_at_or_above(resid: np.ndarray, i: int, level: float, step: int, chunk
     return n - 1
 
 
-def dip_support(resid_um: np.ndarray, threshold_um: float) -> np.ndarray | None:
+def dip_support(
+    resid_um: np.ndarray, threshold_um: float, *, spare: float = 0.05, spare_samples: float = 3.0
+) -> np.ndarray | None:
     """Samples covered by the dips of a residual (the closure fit leaves them out).
 
     Each circular run below −threshold, of depth D, is covered over its haversine-equivalent
     length from its width w_¼ below −D/4, L = w_¼/(1 − arccos(½)/π) = 1.5·w_¼, i.e. over
-    its centre ± (0.55·L + 3) samples: 5 % of L + 3 samples to spare on each side (the rule of
-    :func:`wheelpoly_core.defects.detect_flats`).
-    None when no sample is below −threshold.
+    its centre ± ((½ + *spare*)·L + *spare_samples*) samples: by default 5 % of L + 3 samples
+    to spare on each side (the rule of :func:`wheelpoly_core.defects.detect_flats`).  A run
+    whose minimum lies inside a deeper dip's cover is part of that dip (split by noise at the
+    threshold).  None when no sample is below −threshold.
     """
     resid = np.asarray(resid_um, dtype=float)
     n = resid.shape[0]
@@ -483,14 +483,20 @@ def dip_support(resid_um: np.ndarray, threshold_um: float) -> np.ndarray | None:
         edges = np.roll(edges, -1)
     mask = np.zeros(n, dtype=bool)
     shape = 1.0 - np.arccos(0.5) / np.pi
+    minima = []
     for s, e in zip(edges[0::2], edges[1::2], strict=True):
         idx = np.arange(s, s + (e - s) % n) % n
-        i_min = int(idx[np.argmin(resid[idx])])
+        minima.append(int(idx[np.argmin(resid[idx])]))
+    # deepest first; a run whose minimum is already covered (a dip split by noise at the
+    # threshold) adds nothing
+    for i_min in sorted(minima, key=lambda i: resid[i]):
+        if mask[i_min]:
+            continue
         level = 0.25 * float(resid[i_min])
         left = _first_at_or_above(resid, i_min, level, -1)
         right = _first_at_or_above(resid, i_min, level, 1)
         centre = i_min + (right - left) / 2.0
-        half = 0.55 * (left + right + 1) / shape + 3.0
+        half = (0.5 + spare) * (left + right + 1) / shape + spare_samples
         mask[np.arange(int(np.floor(centre - half)), int(np.ceil(centre + half)) + 1) % n] = True
     return mask
 
