@@ -348,6 +348,14 @@ def _unit_ramp(n_samples: int) -> np.ndarray:
 
 
 @lru_cache(maxsize=16)
+def _unit_circle_conj(n_samples: int) -> np.ndarray:
+    """e^{−2πij/N}, j = 0 … N−1 (a table: indexing is cheaper than exp)."""
+    t = np.exp((-2j * np.pi / n_samples) * np.arange(n_samples))
+    t.setflags(write=False)
+    return t
+
+
+@lru_cache(maxsize=16)
 def _closure_kernel(n_samples: int, from_order: int) -> np.ndarray:
     """Weights w with :func:`closure_drift` (rfft(x), N, from_order) = w·x for any record x.
 
@@ -377,10 +385,10 @@ def masked_ramp_fit(
         Σ w cos aθ cos bθ = ½(C_{a−b} + C_{a+b}),   Σ w sin aθ sin bθ = ½(C_{a−b} − C_{a+b}),
         Σ w cos aθ sin bθ = ½(S_{a+b} − S_{a−b}),
 
-    the ramp's products from the FFT of w·k/N, and b from the FFT of w·r (the record's
-    spectrum minus that of the masked samples).  G is solved by Cholesky.  No matrix product
-    or LU of the threaded BLAS: on a busy machine those took up to 30 ms for this 42 × 42
-    system.
+    and the ramp's products U_j − Σ_mask (k/N) e^{−ijθ_k}; each sum over the samples outside is
+    the closed-form or FFT sum over all samples minus a direct sum over the (short) mask, and
+    b likewise from the record's spectrum.  G is solved by Cholesky.  No matrix product or LU
+    of the threaded BLAS: on a busy machine those took up to 30 ms for this 42 × 42 system.
 
     Parameters
     ----------
@@ -410,12 +418,18 @@ def masked_ramp_fit(
     r = np.asarray(r_um, dtype=float)
     n = r.shape[0]
     k = orders.shape[0]
-    w = (~np.asarray(mask, dtype=bool)).astype(float)
-    ramp = _unit_ramp(n)
-    wf, vf, rm = np.fft.rfft(np.stack((w, w * ramp, np.where(w == 0.0, r, 0.0))), axis=-1)
-    cj, sj = wf.real, -wf.imag  # C_j, S_j for j = 0 … N/2
-    rf = spectrum - rm  # rfft(w·r)
     o = np.asarray(orders, dtype=int)
+    km = np.flatnonzero(mask)
+    tm, rm = km / n, r[km]
+    # sums over the samples outside = over all (closed forms, the FFT) − over the mask
+    # (direct: the mask is short); e^{−ijθ_k} for the masked k and j = 0 … 2·max order
+    jmax = 2 * int(o.max()) if k else 0
+    e = _unit_circle_conj(n)[np.outer(km, np.arange(jmax + 1)) % n]
+    wf = -e.sum(axis=0)
+    wf[0] += n  # Σ_all e^{−ijθ_k} = N for j = 0, 0 for 0 < j < N
+    cj, sj = wf.real, -wf.imag  # C_j, S_j
+    vf = ramp_response(n)[: jmax + 1] - (e * tm[:, None]).sum(axis=0)  # Σ w (k/N) e^{−ijθ}
+    ramp = _unit_ramp(n)
     dif = o[:, None] - o[None, :]
     add = o[:, None] + o[None, :]
     ad = np.abs(dif)
@@ -435,8 +449,10 @@ def masked_ramp_fit(
     ramp_row = np.concatenate(([vf[0].real], vf[o].real, -vf[o].imag))
     g[-1, :-1] = ramp_row
     g[:-1, -1] = ramp_row
-    g[-1, -1] = float(np.sum(w * ramp * ramp))
-    b = np.concatenate(([rf[0].real], rf[o].real, -rf[o].imag, [float(np.sum(w * ramp * r))]))
+    g[-1, -1] = (n - 1) * (2 * n - 1) / (6.0 * n) - float(tm @ tm)  # Σ_all (k/N)² − masked
+    rf0 = spectrum[0].real - rm.sum()
+    rfo = spectrum[o] - (e[:, o] * rm[:, None]).sum(axis=0)  # Σ w r e^{−inθ}
+    b = np.concatenate(([rf0], rfo.real, -rfo.imag, [float(ramp @ r - tm @ rm)]))
     c = cho_solve(cho_factor(g, check_finite=False), b, check_finite=False)
     out = np.zeros(n // 2 + 1, dtype=complex)
     out[0] = n * c[0]
