@@ -535,6 +535,7 @@ def robust_closure_drift(
     iterations: int = 6,
     tol_um: float = 0.05,
     first_pass: float = 0.5,
+    join_window: float = 0.1,
 ) -> tuple[float, np.ndarray | None]:
     """Closure drift δ [µm] that a flat (a deep local dip) does not bias.
 
@@ -547,8 +548,11 @@ def robust_closure_drift(
     2. residual e = (r − δ·k/N) − its orders 0 … *low_order* and its polygon lines
        (:func:`wheelpoly_core.defects.polygon_lines`, orders up to *from_order*); dips are the
        runs of e below −max(*min_depth_um*, *k_sigma*·σ), σ = 1.4826·MAD of e, covered as in
-       :func:`dip_support` (the first search at *first_pass* times that threshold).  No dip:
-       δ₀ is returned unchanged;
+       :func:`dip_support` (the first search at *first_pass* times that threshold).  No dip,
+       or dips only farther than *join_window*·N from the join: δ₀ is returned unchanged.
+       The plain fit's bias falls with the dip's distance from the join (a 0.92 mm × 40 mm
+       flat: 0.58 mm at 7 mm, 96 µm at 100 mm, ≤ 14 µm, 1.5 % of its depth, beyond 288 mm);
+       the re-fit (≈ the cost of the rest of the analysis) is spent where it matters;
     3. δ is re-fitted with the dips left out (:func:`masked_ramp_fit`), jointly with the
        periodic part: orders 0 … *from_order* when no dip covers the record's join (the
        model of step 1, the jump at the join identifies δ), orders 0 … *low_order* plus the
@@ -574,6 +578,9 @@ def robust_closure_drift(
         At most this many masked fits.
     tol_um : float
         Stop when δ changes by less than this between two fits [µm].
+    join_window : float
+        Re-fit only when a dip lies within this fraction of the circumference of the join
+        (default 10 %); farther away δ₀ is kept (see below).
     first_pass : float
         The first search for dips uses this fraction of the threshold (δ₀'s error can hide
         part of a shallow flat at the join); candidates not confirmed at the full threshold
@@ -605,6 +612,7 @@ def robust_closure_drift(
     thr = max(min_depth_um, k_sigma * _robust_sigma(resid))
     used = None
     d_prev = d
+    near = max(1, min(n // 2, int(np.ceil(join_window * n))))
     for i in range(iterations):
         # first pass at half the threshold: δ₀'s error is a step at the join that can lift a
         # shallow flat there above −thr (a 60 µm flat 7 mm from the start: δ₀ 50 µm off)
@@ -613,6 +621,8 @@ def robust_closure_drift(
             return float(d0), None  # the candidates of the first pass were not dips
         if mask is None or 2 * int(mask.sum()) > n:
             break  # no dip left (or dips over half the circle: nothing to fit outside)
+        if i == 0 and not (mask[:near].any() or mask[n - near :].any()):
+            return float(d0), None  # dips only far from the join: δ₀'s bias is small there
         if used is not None and np.array_equal(mask, used):
             break  # converged
         try:
