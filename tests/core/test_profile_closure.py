@@ -46,7 +46,8 @@ def circular_distance(a, b, c=N):
 CASES = [
     (centre, drift, poly)
     for centre in (3.0, 7.0, 15.0, 2870.0)
-    for drift, poly in ((0.0, 0.0), (20.0, 40.0))
+    for drift in (0.0, 20.0)
+    for poly in (0.0, 40.0)
 ]
 
 
