@@ -553,12 +553,14 @@ def robust_closure_drift(
        The plain fit's bias falls with the dip's distance from the join (a 0.92 mm × 40 mm
        flat: 0.58 mm at 7 mm, 96 µm at 100 mm, ≤ 14 µm, 1.5 % of its depth, beyond 288 mm);
        the re-fit (≈ the cost of the rest of the analysis) is spent where it matters;
-    3. δ is re-fitted with the dips left out (:func:`masked_ramp_fit`), jointly with the
-       periodic part: orders 0 … *from_order* when no dip covers the record's join (the
-       model of step 1, the jump at the join identifies δ), orders 0 … *low_order* plus the
-       polygon lines when one does (a series up to order 60 could mimic a step inside a gap of
-       ≈ 50 mm and leave δ undetermined; a series up to order 20 cannot, and δ is then
-       identified by the linear trend of the rest of the record);
+    3. the dips are left out of a least-squares fit of δ·k/N plus orders 0 … *low_order* and
+       the polygon lines (:func:`masked_ramp_fit`).  If a dip covers the record's join, the
+       jump that identifies δ is hidden, and this fit's δ is used: the linear trend of the
+       rest of the record identifies it (a series up to order 60 could mimic a step inside a
+       gap of ≈ 50 mm and leave δ undetermined; a series up to order 20 cannot).  Otherwise
+       δ is the spectral fit of step 1 on the spectrum without the dips (the fit's residual
+       inside the mask is their estimate), i.e. δ₀ − w·dips with w the spectral fit's
+       time-domain weights: the model of step 1 (orders ≤ *from_order* free) is kept;
     4. steps 2–3 are repeated on the new residual (σ re-estimated outside the dips) until the
        dips stop changing or δ moves by less than *tol_um*, at most *iterations* times.
 
