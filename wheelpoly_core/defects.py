@@ -18,11 +18,11 @@ lines.  The baseline is therefore the periodic part of the profile:
 2. the baseline is the least-squares Fourier series of orders 0 … ``baseline_order`` plus the
    polygon lines, fitted to the samples *outside* the candidate dips.  A candidate is a run of
    the residual below −threshold, with depth D_c; it is masked over its haversine-equivalent
-   length from the width w_¼ below −D_c/4, L_¼ = w_¼/(1 − arccos(½)/π) = 1.5·w_¼, widened by
-   10 % + 3 samples on each side.  After each fit the lines are searched again on the spectrum
-   with the dips taken out (X − FFT(residual inside the mask)), so a flat's continuum cannot
-   hide a polygon order; fit, mask and lines are iterated (up to ``iterations``, first pass
-   unmasked) until the mask no longer changes;
+   length from the width w_¼ below −D_c/4, L_¼ = w_¼/(1 − arccos(½)/π) = 1.5·w_¼, widened to
+   1.1·L_¼ (5 % on each side) plus 3 samples on each side.  After each fit the lines are
+   searched again on the spectrum with the dips taken out (X − FFT(residual inside the
+   mask)), so a flat's continuum cannot hide a polygon order; fit, mask and lines are
+   iterated (up to ``iterations``, first pass unmasked) until the mask no longer changes;
 3. the residual r − baseline has a dip where it falls below −threshold, with
    threshold = max(``min_depth_um`` (50 µm), ``k_sigma``·σ_robust), σ_robust = 1.4826·MAD
    of the first (unmasked) residual, re-estimated outside the dips after the first masked fit
@@ -232,9 +232,10 @@ def _dip_mask(resid: np.ndarray, thr: float, support_fraction: float = 0.25) -> 
 
     For each run below −thr, with depth D = −min(residual) in it, w_q is the width of the
     region around the minimum below −q·D (q = ``support_fraction``); the dip is masked over
-    its haversine-equivalent length L_q = w_q/(1 − arccos(1 − 2q)/π) widened by 10 % + 3
-    samples on each side.  Measured relative to the dip's own depth, the mask does not creep
-    along ripple of the residual next to a deep dip.  None when no sample is below −thr.
+    its haversine-equivalent length L_q = w_q/(1 − arccos(1 − 2q)/π), widened to 1.1·L_q
+    (5 % on each side) plus 3 samples on each side.  Measured relative to the dip's own
+    depth, the mask does not creep along ripple of the residual next to a deep dip.  None
+    when no sample is below −thr.
     """
     n = resid.shape[0]
     runs = _runs(resid < -thr)
