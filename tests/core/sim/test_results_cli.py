@@ -63,12 +63,19 @@ def test_figures_and_axlebox_recording(result):
     assert len(result.plot_spectrum().data) == 1
     rec = result.axlebox_recording("1L")
     assert rec.sample_rate_hz == 10_000.0
-    try:
-        from wheelpoly_core.formats import read_axlebox
-    except ImportError:  # pragma: no cover - the axle-box formats are written in parallel
-        pytest.skip("axle-box formats not available")
-    back = read_axlebox(result.write_axlebox("1L", "csv"), filename="sim.csv")
-    np.testing.assert_allclose(back.acceleration, rec.acceleration, rtol=1e-12, atol=1e-12)
+    from wheelpoly_core.formats import read_axlebox  # a broken import must fail, not skip
+
+    # the recording is the engine's box-1L column in m/s² at the run's constant speed
+    np.testing.assert_array_equal(rec.in_unit("m/s2"), result.axlebox_acceleration[:, 0])
+    assert rec.unit == "m/s2"
+    for fmt in ("csv", "parquet"):
+        back = read_axlebox(result.write_axlebox("1L", fmt), filename=f"sim.{fmt}")
+        # CSV keeps repr-exact floats, Parquet float64: lossless to round-off (rel 1e-12)
+        np.testing.assert_allclose(
+            back.in_unit("m/s2"), result.axlebox_acceleration[:, 0], rtol=1e-12, atol=1e-12
+        )
+        assert back.sample_rate_hz == pytest.approx(10_000.0, rel=1e-9)
+        np.testing.assert_allclose(back.speed_kmh, 300.0, rtol=1e-12)
     with pytest.raises(InvalidParameter, match="fmt"):
         result.write_axlebox("1L", "xlsx")
 
