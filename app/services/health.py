@@ -19,15 +19,23 @@ the reasons change, so unchanged health keeps its ETag.
 
 from __future__ import annotations
 
+import functools
+from types import SimpleNamespace
 from typing import Any
 
-from sqlalchemy import select
+from sqlalchemy import Integer, bindparam, func, select
 from sqlalchemy.orm import Session
 
 from app.core.config import Settings
-from app.db import repositories as repo
 from app.db.base import utcnow
-from app.db.models import ForecastResult, Profile, Wheel, WheelHealth
+from app.db.models import (
+    AxleboxRecording,
+    ForecastResult,
+    Profile,
+    Reprofiling,
+    Wheel,
+    WheelHealth,
+)
 
 SEVERITY = {"unknown": -1, "ok": 0, "watch": 1, "alarm": 2}
 
@@ -120,43 +128,106 @@ def _recording_reason(r, s: Settings) -> dict[str, Any] | None:
     }
 
 
-def _forecast_reason(session: Session, wheel: Wheel, s: Settings) -> dict[str, Any] | None:
-    fr = session.scalar(
-        select(ForecastResult)
-        .where(ForecastResult.wheel_id == wheel.id, ForecastResult.km_to_alarm.is_not(None))
-        .order_by(ForecastResult.created_at.desc(), ForecastResult.id.desc())
-    )
-    if fr is None:
-        return None
-    status = "watch" if fr.km_to_alarm <= s.forecast_watch_km else "ok"
+def _forecast_reason(job_id: int, km_to_alarm: float, s: Settings) -> dict[str, Any]:
+    status = "watch" if km_to_alarm <= s.forecast_watch_km else "ok"
     return {
         "code": "forecast",
         "status": status,
-        "message": f"forecast reaches the alarm level in {fr.km_to_alarm:.0f} km "
+        "message": f"forecast reaches the alarm level in {km_to_alarm:.0f} km "
         f"(watch within {s.forecast_watch_km:g} km)",
-        "data": {"job_id": fr.job_id, "km_to_alarm": fr.km_to_alarm},
+        "data": {"job_id": job_id, "km_to_alarm": km_to_alarm},
     }
 
 
-def compute_health(session: Session, wheel: Wheel, s: Settings) -> tuple[str, list[dict]]:
-    """(status, reasons) of *wheel* from its stored data."""
-    rp = repo.last_reprofiling(session, wheel.id)
-    since = rp.mileage_km if rp is not None else None
+@functools.cache
+def _state_statement():
+    """The statement of :func:`_latest_state`, built once (``:wheel_id`` bound per call)."""
+    wheel_id = bindparam("wheel_id", type_=Integer)
+    rp_mileage = (
+        select(func.max(Reprofiling.mileage_km))
+        .where(Reprofiling.wheel_id == wheel_id)
+        .scalar_subquery()
+    )
+    profile_id = (
+        select(Profile.id)
+        .where(Profile.wheel_id == wheel_id)
+        .order_by(Profile.mileage_km.desc(), Profile.measured_at.desc(), Profile.id.desc())
+        .limit(1)
+        .scalar_subquery()
+    )
+    rec, fc = AxleboxRecording, ForecastResult
+    recording_id = (
+        select(rec.id)
+        .where(rec.wheel_id == wheel_id)
+        .order_by(rec.mileage_km.desc(), rec.recorded_at.desc(), rec.id.desc())
+        .limit(1)
+        .scalar_subquery()
+    )
+    forecast_id = (
+        select(fc.id)
+        .where(fc.wheel_id == wheel_id, fc.km_to_alarm.is_not(None))
+        .order_by(fc.created_at.desc(), fc.id.desc())
+        .limit(1)
+        .scalar_subquery()
+    )
+    return (
+        select(
+            rp_mileage.label("rp_mileage_km"),
+            profile_id.label("profile_id"),
+            rec.id.label("recording_id"),
+            rec.recorded_at,
+            rec.mileage_km.label("recording_mileage_km"),
+            rec.rms_p99_85_g,
+            rec.rms_max_g,
+            fc.job_id,
+            fc.km_to_alarm,
+            WheelHealth,
+        )
+        .select_from(Wheel)
+        .outerjoin(WheelHealth, WheelHealth.wheel_id == Wheel.id)
+        .outerjoin(rec, rec.id == recording_id)
+        .outerjoin(fc, fc.id == forecast_id)
+        .where(Wheel.id == wheel_id)
+    )
+
+
+def _latest_state(session: Session, wheel_id: int):
+    """One round trip: what the health of *wheel_id* depends on.
+
+    A row of the latest re-profiling mileage (None: never re-profiled), the id of the
+    latest profile, the latest recording's key figures, the latest forecast with a distance
+    to alarm, and the stored ``WheelHealth`` (None if none yet). The latest profile is
+    loaded by the caller through the identity map (free when it was just written).
+    """
+    return session.execute(_state_statement(), {"wheel_id": wheel_id}).one()
+
+
+def _compute(session: Session, state, s: Settings) -> tuple[str, list[dict]]:
+    since = state.rp_mileage_km
     reasons: list[dict[str, Any]] = []
-    p = repo.latest_profile(session, wheel.id)
-    if p is not None and (since is None or p.mileage_km >= since):
-        reasons += _profile_reasons(p, s)
-    r = repo.latest_recording(session, wheel.id)
-    if r is not None and (since is None or r.mileage_km >= since):
-        reason = _recording_reason(r, s)
+    if state.profile_id is not None:
+        p = session.get(Profile, state.profile_id)  # identity map when just written
+        if p is not None and (since is None or p.mileage_km >= since):
+            reasons += _profile_reasons(p, s)
+    if state.recording_id is not None and (since is None or state.recording_mileage_km >= since):
+        reason = _recording_reason(
+            SimpleNamespace(
+                id=state.recording_id,
+                recorded_at=state.recorded_at,
+                mileage_km=state.recording_mileage_km,
+                rms_p99_85_g=state.rms_p99_85_g,
+                rms_max_g=state.rms_max_g,
+            ),
+            s,
+        )
         if reason:
             reasons.append(reason)
-    if reasons:
-        fc = _forecast_reason(session, wheel, s)
-        if fc:
-            reasons.append(fc)
+    if reasons and state.km_to_alarm is not None:
+        reasons.append(_forecast_reason(state.job_id, state.km_to_alarm, s))
     if not reasons:
-        msg = "no measurement since the last re-profiling" if rp else "no measurement"
+        msg = (
+            "no measurement since the last re-profiling" if since is not None else "no measurement"
+        )
         return "unknown", [{"code": "no_data", "status": "unknown", "message": msg, "data": {}}]
     status = max((x["status"] for x in reasons), key=SEVERITY.__getitem__)
     # worst first, then by code, for a stable order
@@ -164,10 +235,17 @@ def compute_health(session: Session, wheel: Wheel, s: Settings) -> tuple[str, li
     return status, reasons
 
 
+def compute_health(session: Session, wheel: Wheel, s: Settings) -> tuple[str, list[dict]]:
+    """(status, reasons) of *wheel* from its stored data (one query, plus the latest
+    profile unless it is already in the session)."""
+    return _compute(session, _latest_state(session, wheel.id), s)
+
+
 def refresh_health(session: Session, wheel: Wheel, s: Settings) -> WheelHealth:
     """Recompute and store *wheel*'s health (bumps the version only on change; no commit)."""
-    status, reasons = compute_health(session, wheel, s)
-    row = repo.get_health(session, wheel.id)
+    state = _latest_state(session, wheel.id)
+    status, reasons = _compute(session, state, s)
+    row = state.WheelHealth
     if row is None:
         row = WheelHealth(
             wheel_id=wheel.id,
