@@ -85,15 +85,19 @@ def test_missing_or_unknown_key_is_401(client, keys, method, path, role):
 
 
 @pytest.mark.parametrize(("method", "path", "role"), ROUTES, ids=IDS)
-def test_lower_role_is_403_and_needed_role_passes_auth(client, keys, method, path, role):
+def test_every_lower_role_is_403_and_needed_role_passes_auth(client, keys, method, path, role):
+    # the "a key of the wrong role": every role below the needed one, not only the
+    # one just below (a route guarded by a set of roles instead of the hierarchy would pass
+    # that check and still admit a reader)
+    assert role is not None
     url = _url(path)
-    if role is not None and ORDER.index(role) > 0:
-        lower = ORDER[ORDER.index(role) - 1]
+    for lower in ORDER[: ORDER.index(role)]:
         r = client.request(method, url, json={}, headers={"X-API-Key": keys[lower]})
-        assert r.status_code == 403, r.text
+        assert r.status_code == 403, (lower, r.text)
         assert r.json()["errors"][0]["field"] == "X-API-Key"
-    r = client.request(method, url, json={}, headers={"X-API-Key": keys[role or "admin"]})
-    assert r.status_code not in (401, 403), r.text
+    for allowed in ORDER[ORDER.index(role) :]:
+        r = client.request(method, url, json={}, headers={"X-API-Key": keys[allowed]})
+        assert r.status_code not in (401, 403), (allowed, r.text)
 
 
 def test_hierarchy():
