@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
+from scipy import stats
 
 from tests.app.helpers import form, level_db, profile_csv, recording_csv
 
@@ -119,7 +121,15 @@ def test_correlation_acceleration_vs_roughness(client, auth):
                    headers=auth("reader"))  # fmt: skip
     c = r.json()["correlation"]
     assert [p["x"] for p in r.json()["pairs"]] == pytest.approx([5.0, 10.0, 20.0, 40.0])
-    assert c["spearman_rho"] == pytest.approx(1.0) and 0.8 < c["pearson_r"] < 0.999
+    # reference: scipy on the designed pairs (x = a, y = 2 + 0.5·L(a)); y carries the RMS
+    # estimate's 0.2 %, which moves r by < 1e-3
+    x = np.array([5.0, 10.0, 20.0, 40.0])
+    y = 2 + 0.5 * np.array([level_db(a) for a in x])
+    ref = stats.linregress(x, y)
+    assert c["spearman_rho"] == pytest.approx(1.0, abs=1e-12)
+    assert c["pearson_r"] == pytest.approx(ref.rvalue, abs=1e-3)
+    assert ref.rvalue < 0.99  # the log shape is visible: not a perfect line
+    assert c["slope"] == pytest.approx(ref.slope, rel=5e-3)
 
 
 def test_correlation_left_vs_right_and_insufficient(client, auth):
