@@ -22,7 +22,7 @@ from datetime import UTC, datetime
 from typing import Any
 
 import numpy as np
-from sqlalchemy import select
+from sqlalchemy import func, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
@@ -30,7 +30,7 @@ from app.core.config import Settings
 from app.core.errors import Problem, field_error
 from app.db import repositories as repo
 from app.db import samples as codec
-from app.db.models import AxleboxRecording, Profile, Wheel
+from app.db.models import AxleboxRecording, Profile, Reprofiling, Wheel
 from app.db.repositories import TRAINSET_RE, WheelPosition
 from app.db.session import writing
 from app.services.health import band_maximum, refresh_health
@@ -99,6 +99,37 @@ def _existing(session: Session, model, content_hash: str, pos: WheelPosition):
             errors=[field_error("file", f"same samples as record {rec.id} of {wheel.key}")],
         )
     return rec
+
+
+def _lookup(session: Session, model, content_hash: str, pos: WheelPosition):
+    """(stored record with these samples or None, wheel at *pos* or None): one query when
+    the wheel exists (the usual case), two on a wheel's first upload."""
+    dup_id = select(model.id).where(model.content_hash == content_hash).scalar_subquery()
+    row = session.execute(select(Wheel, dup_id).where(Wheel.key == pos.key)).first()
+    wheel, rec_id = (None, session.scalar(select(dup_id))) if row is None else tuple(row)
+    existing = None if rec_id is None else _existing(session, model, content_hash, pos)
+    return existing, wheel
+
+
+def _wheel_and_since(session: Session, pos: WheelPosition, mileage_km: float):
+    """(wheel, mileage since its latest re-profiling at or before *mileage_km* or None):
+    the wheel created on first sight, locked (:func:`_lock_wheel`); one query when it
+    exists."""
+    last_rp = (
+        select(func.max(Reprofiling.mileage_km))
+        .where(Reprofiling.wheel_id == Wheel.id, Reprofiling.mileage_km <= mileage_km)
+        .scalar_subquery()
+    )
+    stmt = select(Wheel, last_rp).where(Wheel.key == pos.key)
+    if session.get_bind().dialect.name != "sqlite":
+        stmt = stmt.with_for_update(of=Wheel)
+    row = session.execute(stmt).first()
+    if row is None:  # first sight (or lost the creation race: then look again)
+        wheel = repo.get_or_create_wheel(session, pos)
+        _lock_wheel(session, wheel)
+        return wheel, _since(session, wheel, mileage_km)
+    wheel, rp_mileage = row
+    return wheel, None if rp_mileage is None else mileage_km - rp_mileage
 
 
 def _lock_wheel(session: Session, wheel: Wheel) -> None:
@@ -218,8 +249,7 @@ def ingest_profile(
         arrays["track_mm"] = prof.track_mm
     h = codec.content_hash("profile", arrays)
 
-    existing = _existing(session, Profile, h, pos)
-    wheel = repo.get_wheel_by_key(session, pos.key)
+    existing, wheel = _lookup(session, Profile, h, pos)
     radius_hint = meta.radius_m
     if radius_hint is None and wheel is not None:
         r = _radius(session, wheel, meta, settings)
@@ -257,9 +287,7 @@ def ingest_profile(
         oor_mm=_finite_or_none(a.get("oor_mm")),
     )
     with writing(session):
-        wheel = repo.get_or_create_wheel(session, pos)
-        _lock_wheel(session, wheel)
-        since = _since(session, wheel, meta.mileage_km)
+        wheel, since = _wheel_and_since(session, pos, meta.mileage_km)
         record = Profile(wheel=wheel, mileage_since_reprofiling_km=since, **fields)
         return _commit_new(session, Profile, record, h, pos, settings)
 
@@ -370,8 +398,7 @@ def ingest_parsed_recording(
         arrays["time_s"] = rec.time_s
     h = codec.content_hash("axlebox", arrays, extra=f"{rec.sample_rate_hz!r}")
 
-    existing = _existing(session, AxleboxRecording, h, pos)
-    wheel = repo.get_wheel_by_key(session, pos.key)
+    existing, wheel = _lookup(session, AxleboxRecording, h, pos)
     radius_m = _radius(session, wheel, meta, settings)
     if meta.radius_m is None and wheel is not None:
         lp = repo.latest_profile(session, wheel.id)
@@ -406,8 +433,6 @@ def ingest_parsed_recording(
         rms_mean_g=_finite_or_none(mr.get("mean")),
     )
     with writing(session):
-        wheel = repo.get_or_create_wheel(session, pos)
-        _lock_wheel(session, wheel)
-        since = _since(session, wheel, meta.mileage_km)
+        wheel, since = _wheel_and_since(session, pos, meta.mileage_km)
         record = AxleboxRecording(wheel=wheel, mileage_since_reprofiling_km=since, **fields)
         return _commit_new(session, AxleboxRecording, record, h, pos, settings)
