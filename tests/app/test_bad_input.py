@@ -53,7 +53,12 @@ MULTIPART_CASES = {
         "radius_deviation_um",
     ),
     "csv missing column": (b"position_mm\n" + b"1\n" * 200, form(), 422, "radius_deviation_um"),
-    "too few samples": (b"position_mm,radius_deviation_um\n0,1\n1,2\n", form(), 422, None),
+    "too few samples": (b"position_mm,radius_deviation_um\n0,1\n1,2\n", form(), 422,
+                        "radius_deviation_um"),
+    # the core's minimum is 16 samples: 15 is the last refused count
+    "15 samples": (b"position_mm,radius_deviation_um\n"
+                   + b"".join(b"%d,%d\n" % (i, i % 3) for i in range(15)), form(), 422,
+                   "radius_deviation_um"),
 }  # fmt: skip
 
 
@@ -80,11 +85,7 @@ def _multipart(fields: dict[str, str]) -> bytes:
 @pytest.mark.parametrize("case", list(MULTIPART_CASES), ids=list(MULTIPART_CASES))
 def test_malformed_profile_upload(client, auth, app, case):
     data, fields, status, field = MULTIPART_CASES[case]
-    r = _send(client, auth, data, fields)
-    if field is None:  # the core names the field; just check it names one
-        assert r.status_code == status and r.json()["errors"][0]["field"]
-    else:
-        _problem(r, status, field)
+    _problem(_send(client, auth, data, fields), status, field)
     _nothing_stored(app)
 
 
