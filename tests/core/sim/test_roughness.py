@@ -57,10 +57,11 @@ def test_wheel_mapping_and_errors():
 
 
 def test_from_analysed_profile():
-    # A synthetic 720-point profile (orders 5 and 12) through the profile analysis: the
+    # A synthetic 2 700-point profile (orders 5 and 12) through the profile analysis: the
     # analysed profile and its order-band reconstruction reproduce it (abs 0.2 µm).
-    analysis = pytest.importorskip("wheelpoly_core.analysis")
-    profiles = pytest.importorskip("wheelpoly_core.profiles")
+    # Plain imports: the profile analysis is part of the package, a broken import must fail.
+    from wheelpoly_core import analysis, profiles
+
     n = 2700
     x = np.arange(n) * 1.0
     th = 2 * np.pi * x / n
