@@ -200,6 +200,14 @@ def test_bootstrap_interval_agrees_with_fisher_for_a_normal_sample():
     assert bs.ci_low == pytest.approx(fz.ci_low, abs=0.06)
     assert bs.ci_high == pytest.approx(fz.ci_high, abs=0.06)
     assert bs.ci_low < bs.pearson_r < bs.ci_high
+    # the same resamples through scipy.stats.bootstrap with an independently written
+    # statistic (np.corrcoef per resample, not vectorised): the same BCa interval (rel 1e-9)
+    ref = stats.bootstrap(
+        (x, y), lambda a, b: np.corrcoef(a, b)[0, 1], paired=True, vectorized=False,
+        n_resamples=4999, method="BCa", random_state=1, confidence_level=0.95,
+    ).confidence_interval  # fmt: skip
+    assert bs.ci_low == pytest.approx(ref.low, rel=1e-9)
+    assert bs.ci_high == pytest.approx(ref.high, rel=1e-9)
     # reproducible with a seed
     again = correlate(x, y, ci_method="bootstrap", random_state=1, n_resamples=4999)
     assert (again.ci_low, again.ci_high) == (bs.ci_low, bs.ci_high)
