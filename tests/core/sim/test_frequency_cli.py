@@ -5,11 +5,12 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 from typer.testing import CliRunner
 
 from app.cli import cli
 from wheelpoly_core.sim import Scenario
-from wheelpoly_core.sim.frequency import contact_force_frf, frequency_grid
+from wheelpoly_core.sim.frequency import contact_force_frf, frequency_grid, track_receptance
 
 runner = CliRunner()
 
@@ -48,7 +49,18 @@ def test_track_receptance_json():
     res = runner.invoke(cli, ["track-receptance", "--step-hz", "20", "--json"])
     assert res.exit_code == 0, res.output
     d = json.loads(res.stdout)
-    assert 40e6 < d["static_stiffness_n_per_m"] < 80e6
+    # the library's numbers on the same grid (rel 1e-10) ...
+    ref = track_receptance(Scenario(), frequency_grid(1, 2000, 20))
+    assert d["static_stiffness_n_per_m"] == pytest.approx(ref.static_stiffness, rel=1e-10)
+    np.testing.assert_allclose(
+        d["point"]["mid_span"]["magnitude_m_per_n"], np.abs(ref.mid_span), rtol=1e-10
+    )
+    # ... and an independent figure: Winkler beam 2k/β, k = k_pad/d, β = (k/4EI)^¼; the
+    # discrete pads, shear and the slab make the real track softer by < 10 %
+    t = Scenario().track
+    k = t.pad_stiffness / t.sleeper_spacing
+    beta = (k / (4 * t.rail_youngs_modulus * t.rail_inertia)) ** 0.25
+    assert 0.90 * 2 * k / beta < d["static_stiffness_n_per_m"] < 2 * k / beta
     n = len(d["frequencies_hz"])
     assert len(d["point"]["mid_span"]["magnitude_m_per_n"]) == n
     assert d["transfer_distance_m"] == 2.5
