@@ -210,7 +210,8 @@ def latest_recording(session: Session, wheel_id: int) -> AxleboxRecording | None
 
 
 def recording_samples(rec: AxleboxRecording):
-    """The stored samples of *rec* as a ``wheelpoly_core.axlebox.AxleboxRecording``."""
+    """The stored samples of *rec* as a ``wheelpoly_core.axlebox.AxleboxRecording``
+    (acceleration, speed and, when the upload had them, the sample times ``time_s``)."""
     from wheelpoly_core.axlebox import AxleboxRecording as CoreRecording
 
     arrays = sample_codec.decode(rec.samples)
@@ -222,6 +223,7 @@ def recording_samples(rec: AxleboxRecording):
         acceleration=arrays["acceleration"],
         sample_rate_hz=rec.sample_rate_hz,
         speed_kmh=speed,
+        time_s=arrays.get("time_s"),  # the sample times when the upload had them (gaps)
         metadata=meta,
         **({"unit": meta["unit"]} if "unit" in meta and _takes_unit() else {}),
     )

@@ -20,6 +20,7 @@ the reasons change, so unchanged health keeps its ETag.
 from __future__ import annotations
 
 import functools
+import math
 from types import SimpleNamespace
 from typing import Any
 
@@ -54,6 +55,28 @@ def band_maximum(analysis: dict[str, Any], low: int, high: int) -> tuple[int | N
 
 def _grade(value: float, watch: float, alarm: float) -> str:
     return "alarm" if value >= alarm else "watch" if value >= watch else "ok"
+
+
+def fmt_mm(x: float | None) -> str:
+    """*x* [mm] to three significant digits, without exponent or trailing zeros
+    (0.14520705 → ``0.145``, 0.5 → ``0.5``, 37.42 → ``37.4``, 1234.5 → ``1234``)."""
+    if x is None:
+        return "n/a"
+    x = float(x)
+    if x == 0 or not math.isfinite(x):
+        return f"{x:g}"
+    decimals = max(0, 2 - math.floor(math.log10(abs(x))))
+    text = f"{x:.{decimals}f}"
+    return text.rstrip("0").rstrip(".") if "." in text else text
+
+
+def _en15313_message(name: str, value, limit, ok: bool) -> str:
+    """Reason text of an EN 15313 verdict (rounded; the reason's data keep full values)."""
+    verdict = "pass" if ok else "FAIL"
+    limit_text = "no permitted value" if limit is None else f"limit {fmt_mm(limit)} mm"
+    if name == "flat" and value is not None and float(value) == 0.0:
+        return f"EN 15313 flat: no flat detected ({limit_text}): {verdict}"
+    return f"EN 15313 {name}: {fmt_mm(value)} mm vs {limit_text}: {verdict}"
 
 
 def _profile_reasons(p: Profile, s: Settings) -> list[dict[str, Any]]:
@@ -97,8 +120,7 @@ def _profile_reasons(p: Profile, s: Settings) -> list[dict[str, Any]]:
             {
                 "code": f"en15313_{name}",
                 "status": status,
-                "message": f"EN 15313 {name}: {verdict.get('value_mm')} mm vs limit "
-                f"{verdict.get('limit_mm')} mm: {'pass' if ok else 'FAIL'}",
+                "message": _en15313_message(name, value, limit, ok),
                 "data": base | {"verdict": verdict},
             }
         )
