@@ -178,11 +178,17 @@ def test_spectrum_peak_at_the_polygon_passing_frequency(client, loaded):
     top = f[np.argmax(amp)]
     assert top == pytest.approx(f_p, abs=0.5)  # 0.5 Hz resolution of 2 s windows
     assert marks["text"][0] == f"n={w.polygon_order}"
-    # amplitude H·(2πf)²·a/g of the model, within the Hann scalloping (≤ 1.42 dB) and noise
+    # amplitude H·(2πf)²·a/g of the model, read at the bin nearest f_p through the Hann
+    # window's amplitude response at the line's offset δ from that bin (in bins):
+    # W(δ)/W(0) = sinc(δ)/(1 − δ²) (0.85 at δ = ½).  The 3.5 g broadband background and the
+    # weld impacts leave 5 % (they move it by ≤ 3 % over the demo fleet)
     comps = demo.roughness_orders(w, model.mileages_km[-1], demo._item_rng(model, w, 4, 0))
     a_g = demo.TRANSMISSIBILITY * (2 * math.pi * f_p) ** 2 * comps[w.polygon_order][0] * 1e-6
     a_g /= demo.G0
-    assert amp.max() == pytest.approx(a_g, rel=0.2)
+    # (the figure is min-max decimated, so read the kept maximum: an original 0.5 Hz bin)
+    delta = (f_p - top) / 0.5
+    assert abs(delta) <= 0.5 + 1e-9
+    assert amp.max() == pytest.approx(a_g * np.sinc(delta) / (1 - delta**2), rel=0.05)
 
 
 def test_figures_cache_and_errors(client, loaded):
