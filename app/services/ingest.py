@@ -15,6 +15,7 @@ loop: parsing and analysis are CPU-bound.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 from dataclasses import dataclass
@@ -22,7 +23,7 @@ from datetime import UTC, datetime
 from typing import Any
 
 import numpy as np
-from sqlalchemy import func, select
+from sqlalchemy import Float, String, bindparam, func, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
@@ -101,29 +102,52 @@ def _existing(session: Session, model, content_hash: str, pos: WheelPosition):
     return rec
 
 
+@functools.cache
+def _lookup_statement(model):
+    """``(Wheel, id of the *model* row with :content_hash)`` for the wheel at ``:key``."""
+    dup_id = (
+        select(model.id)
+        .where(model.content_hash == bindparam("content_hash", type_=String))
+        .scalar_subquery()
+    )
+    return select(Wheel, dup_id).where(Wheel.key == bindparam("key", type_=String)), dup_id
+
+
 def _lookup(session: Session, model, content_hash: str, pos: WheelPosition):
     """(stored record with these samples or None, wheel at *pos* or None): one query when
     the wheel exists (the usual case), two on a wheel's first upload."""
-    dup_id = select(model.id).where(model.content_hash == content_hash).scalar_subquery()
-    row = session.execute(select(Wheel, dup_id).where(Wheel.key == pos.key)).first()
-    wheel, rec_id = (None, session.scalar(select(dup_id))) if row is None else tuple(row)
+    stmt, dup_id = _lookup_statement(model)
+    params = {"key": pos.key, "content_hash": content_hash}
+    row = session.execute(stmt, params).first()
+    if row is None:
+        wheel, rec_id = None, session.scalar(select(dup_id), params)
+    else:
+        wheel, rec_id = row
     existing = None if rec_id is None else _existing(session, model, content_hash, pos)
     return existing, wheel
+
+
+@functools.cache
+def _wheel_since_statement(lock: bool):
+    """``(Wheel, latest re-profiling mileage ≤ :mileage_km)`` for the wheel at ``:key``."""
+    last_rp = (
+        select(func.max(Reprofiling.mileage_km))
+        .where(
+            Reprofiling.wheel_id == Wheel.id,
+            Reprofiling.mileage_km <= bindparam("mileage_km", type_=Float),
+        )
+        .scalar_subquery()
+    )
+    stmt = select(Wheel, last_rp).where(Wheel.key == bindparam("key", type_=String))
+    return stmt.with_for_update(of=Wheel) if lock else stmt
 
 
 def _wheel_and_since(session: Session, pos: WheelPosition, mileage_km: float):
     """(wheel, mileage since its latest re-profiling at or before *mileage_km* or None):
     the wheel created on first sight, locked (:func:`_lock_wheel`); one query when it
     exists."""
-    last_rp = (
-        select(func.max(Reprofiling.mileage_km))
-        .where(Reprofiling.wheel_id == Wheel.id, Reprofiling.mileage_km <= mileage_km)
-        .scalar_subquery()
-    )
-    stmt = select(Wheel, last_rp).where(Wheel.key == pos.key)
-    if session.get_bind().dialect.name != "sqlite":
-        stmt = stmt.with_for_update(of=Wheel)
-    row = session.execute(stmt).first()
+    stmt = _wheel_since_statement(session.get_bind().dialect.name != "sqlite")
+    row = session.execute(stmt, {"key": pos.key, "mileage_km": mileage_km}).first()
     if row is None:  # first sight (or lost the creation race: then look again)
         wheel = repo.get_or_create_wheel(session, pos)
         _lock_wheel(session, wheel)
