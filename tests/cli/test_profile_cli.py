@@ -56,6 +56,9 @@ def test_analyze_profile_json_keys_and_fixture_content():
     assert {"position_mm", "depth_mm", "length_mm"} <= set(flat)
     assert flat["position_mm"] == pytest.approx(1225.0, abs=1.0)
     assert flat["length_mm"] == pytest.approx(50.0, abs=1.0)
+    # haversine depth D = L²/(16R) of the fixture's flat (R = 458.4 mm): 0.341 mm; within 3 %
+    # (0.3 µm noise, 0.1 µm rounding and the baseline fitted under the dip)
+    assert flat["depth_mm"] == pytest.approx(50.0**2 / (16 * 458.4), rel=0.03)
     assert {"wavelength_mm", "level_db"} == set(d["third_octave"][0])
 
 
