@@ -57,8 +57,15 @@ def test_text_output_and_constant_speed_option(tmp_path):
     assert "no speed" in res.stdout
     res = run(path, "--radius-m", 0.43, "--speed-kmh", 300, "--json")
     d = json.loads(res.stdout)
-    assert d["peaks"][0]["order"] == pytest.approx(400 / (300 / 3.6 / (2 * math.pi * 0.43)), 1e-3)
-    assert d["order_spectrum"] is not None
+    order = 400 / (300 / 3.6 / (2 * math.pi * 0.43))  # n = f·2πR/v = 12.97
+    assert d["peaks"][0]["order"] == pytest.approx(order, rel=1e-3)
+    # a unit sine: moving RMS 1/√2 (the 4 s record holds whole periods, rel 1e-9) and the
+    # order-tracked line at the same non-integer order (within 0.01, resolution 1/16,
+    # interpolated) with level 1 (the angle resampling at 180 samples/rev costs < 1 %)
+    assert d["moving_rms"]["mean"] == pytest.approx(1 / math.sqrt(2), rel=1e-9)
+    assert d["order_peaks"][0]["order"] == pytest.approx(order, abs=0.01)
+    assert d["order_peaks"][0]["level"] == pytest.approx(1.0, rel=0.01)
+    assert len(d["order_spectrum"]) >= 40
 
 
 @pytest.mark.parametrize(
