@@ -85,8 +85,9 @@ def test_moving_rms_of_gaussian_noise_follows_the_chi_distribution():
         * math.sqrt(2 / n_win)
         * math.exp(math.lgamma((n_win + 1) / 2) - math.lgamma(n_win / 2))
     )
-    # standard error of the mean of w values: σ_rms/√w ≈ 0.18σ/354 ≈ 1.5e-3 relative ⇒ 1 %
-    # is a loose but discriminating bound (the mean differs from σ by 1.6 %)
+    # standard error of the mean of w values: σ_rms/√w ≈ 0.18σ/354 ≈ 5e-4 relative ⇒ 0.5 %
+    # (10 standard errors) is a loose but discriminating bound (the mean differs from σ by
+    # 1.6 %, so a plain "mean RMS = σ" would fail it)
     assert summary.mean == pytest.approx(mean_exact, rel=5e-3)
     q = stats.chi2.ppf(0.9985, n_win)
     p_exact = sigma * math.sqrt(q / n_win)
