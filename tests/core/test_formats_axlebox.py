@@ -169,7 +169,8 @@ def test_no_acceleration_column():
 
 def test_two_acceleration_columns():
     e = err(csv_text([(i / 1e3, 1, 2) for i in range(20)], header="time_s,accel_g,accel_m_s2"))
-    assert "several" in e.problem
+    assert e.field == "accel" and "several" in e.problem
+    assert "accel_g" in e.problem and "accel_m_s2" in e.problem  # both are named
 
 
 def test_unit_contradicting_the_column_name():
@@ -225,7 +226,7 @@ def test_too_short():
 
 def test_implausible_sample_rate():
     e = err(csv_text([(i * 0.05, 0.0) for i in range(50)]))  # 20 Hz
-    assert e.field == "sample_rate_hz"
+    assert e.field == "sample_rate_hz" and "implausible" in e.problem
 
 
 def test_implausible_speed():
