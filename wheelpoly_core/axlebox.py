@@ -132,7 +132,7 @@ class AxleboxRecording:
         fs = float(self.sample_rate_hz)
         if not (math.isfinite(fs) and MIN_SAMPLE_RATE_HZ <= fs <= MAX_SAMPLE_RATE_HZ):
             raise InvalidRecording(
-                f"implausible sample rate {self.sample_rate_hz!r} Hz "
+                f"implausible sample rate {fs:.6g} Hz "
                 f"(expected {MIN_SAMPLE_RATE_HZ:g} to {MAX_SAMPLE_RATE_HZ:g} Hz)",
                 field="sample_rate_hz",
             )
