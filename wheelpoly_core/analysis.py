@@ -328,20 +328,27 @@ def analyze_profile(
             p = p - np.mean(p)
             p_wo1 = p - o1
             fft_p = None
+            track_fopts = fopts
         else:
             rr = _resample(x, r, c, m) if resample else r
+            hint: dict[str, Any] = {}
             p, drift, fft_p = profiles.remove_closure(
-                rr, from_order=max(closure_from_order, max_order)
+                rr, from_order=max(closure_from_order, max_order), hint=hint
             )
             spec = spectra.order_spectrum(fft_p, m, c, max_order=max_order)
             ms_all = spectra.mean_squares(fft_p, m)
             p_wo1 = p - spectra.reconstruct(spec, [1], m)
+            # p_wo1's spectrum is p's without order 1; the closure fit's first pass is the
+            # flat search's when it kept δ₀ (detect_flats checks the orders and options)
+            fft_wo1 = fft_p.copy()
+            fft_wo1[1] = 0.0
+            track_fopts = {"spectrum": fft_wo1, "first_pass": hint.get("flat_first_pass"), **fopts}
         flats, _ = defects.detect_flats(
             p_wo1,
             dx if partial else c / m,
             radius_mm=radius_for_flats_mm,
             start_mm=float(x[0]),
-            **fopts,
+            **track_fopts,
         )
         if partial:
             # the arc is searched as if closed: its join is not a measured surface, so dips

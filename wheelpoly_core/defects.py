@@ -94,6 +94,29 @@ class Flat:
         return d
 
 
+@dataclass(frozen=True)
+class FirstPass:
+    """The unmasked first pass of :func:`detect_flats`, when a caller has already done it.
+
+    Attributes
+    ----------
+    key : tuple
+        (baseline order, highest line order min(max_order, N/4), line_min_um, line_ratio,
+        max_lines) it was computed with.
+    lines : ndarray of int
+        The polygon lines (:func:`polygon_lines`) of the profile's spectrum.
+    residual_um : ndarray
+        The profile minus its orders 0 … baseline order and the lines [µm].
+    sigma_um : float
+        1.4826·MAD of the residual [µm].
+    """
+
+    key: tuple
+    lines: np.ndarray
+    residual_um: np.ndarray
+    sigma_um: float
+
+
 def haversine_flat(x_mm, length_mm: float, depth_mm: float, start_mm: float = 0.0) -> np.ndarray:
     """Radius deviation [µm] of a rounded flat: −(D/2)(1 − cos(2π(x−x₀)/L)) on [x₀, x₀+L]."""
     u = np.asarray(x_mm, dtype=float) - start_mm
@@ -204,13 +227,33 @@ def _fourier_baseline(
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     """Circular runs of True as (start, length)."""
     n = mask.shape[0]
-    edges = np.flatnonzero(mask != np.roll(mask, 1))  # starts and ends, alternating
-    if edges.size == 0:
+    # starts and ends, alternating: i where mask[i] != mask[i − 1] (circularly)
+    edges = (np.flatnonzero(mask[1:] != mask[:-1]) + 1).tolist()
+    if mask[0] != mask[-1]:
+        edges.insert(0, 0)
+    if not edges:
         return [(0, n)] if mask[0] else []
     if not mask[edges[0]]:
-        edges = np.roll(edges, -1)  # begin with a start
-    starts, ends = edges[0::2], edges[1::2]
-    return [(int(s), int((e - s) % n)) for s, e in zip(starts, ends, strict=True)]
+        edges = edges[1:] + edges[:1]  # begin with a start
+    return [(s, (e - s) % n) for s, e in zip(edges[0::2], edges[1::2], strict=True)]
+
+
+def _run_minimum(resid: np.ndarray, s: int, ln: int) -> int:
+    """Index of the (first) minimum of the circular run of *ln* samples from *s*."""
+    n = resid.shape[0]
+    if s + ln <= n:
+        return s + int(np.argmin(resid[s : s + ln]))
+    idx = np.arange(s, s + ln) % n
+    return int(idx[np.argmin(resid[idx])])
+
+
+def _set_circular(mask: np.ndarray, lo: int, hi: int) -> None:
+    """mask[lo … hi] = True, indices taken modulo N."""
+    n = mask.shape[0]
+    if 0 <= lo and hi < n:
+        mask[lo : hi + 1] = True
+    else:
+        mask[np.arange(lo, hi + 1) % n] = True
 
 
 def _extent(resid: np.ndarray, i: int, level: float, step: int, chunk: int = 64) -> int:
@@ -219,8 +262,12 @@ def _extent(resid: np.ndarray, i: int, level: float, step: int, chunk: int = 64)
     n = resid.shape[0]
     done = 0
     while done < n:
-        idx = (i + step * (done + 1 + np.arange(chunk))) % n
-        above = resid[idx] >= level
+        lo = i + 1 + done if step > 0 else i - done - chunk
+        if 0 <= lo and lo + chunk <= n:  # no wrap: a slice (reversed going left)
+            seg = resid[lo : lo + chunk] if step > 0 else resid[lo : lo + chunk][::-1]
+        else:
+            seg = resid[(i + step * (done + 1 + np.arange(chunk))) % n]
+        above = seg >= level
         if above.any():
             return min(done + int(np.argmax(above)), n)
         done += chunk
@@ -244,15 +291,14 @@ def _dip_mask(resid: np.ndarray, thr: float, support_fraction: float = 0.25) -> 
     mask = np.zeros(n, dtype=bool)
     shape = 1.0 - np.arccos(1.0 - 2.0 * support_fraction) / np.pi
     for s, ln in runs:
-        idx = np.arange(s, s + ln) % n
-        i_min = int(idx[np.argmin(resid[idx])])
+        i_min = _run_minimum(resid, s, ln)
         level = support_fraction * float(resid[i_min])
         left = _extent(resid, i_min, level, -1)
         right = _extent(resid, i_min, level, 1)
         length = (left + right + 1) / shape
         centre = i_min + (right - left) / 2.0
         half = 0.55 * length + 3.0
-        mask[np.arange(int(np.floor(centre - half)), int(np.ceil(centre + half)) + 1) % n] = True
+        _set_circular(mask, int(np.floor(centre - half)), int(np.ceil(centre + half)))
     return mask
 
 
@@ -278,6 +324,8 @@ def detect_flats(
     line_min_um: float = 5.0,
     line_ratio: float = 2.0,
     max_lines: int = 12,
+    spectrum: np.ndarray | None = None,
+    first_pass: FirstPass | None = None,
 ) -> tuple[list[Flat], np.ndarray]:
     """Find flats in a periodic (closure-corrected, order-1-removed) profile.
 
@@ -295,6 +343,12 @@ def detect_flats(
         See the module docstring.
     polygon_max_order, line_min_um, line_ratio, max_lines
         Polygon-line search (:func:`polygon_lines`); ``polygon_max_order=0`` switches it off.
+    spectrum : ndarray, optional
+        ``numpy.fft.rfft(r_um)`` if already computed (equal to it up to round-off).
+    first_pass : FirstPass, optional
+        The unmasked first pass already done by the caller on the same profile (up to
+        round-off; :func:`wheelpoly_core.profiles.remove_closure` gives it).  Used only when
+        its orders and line options are the ones this call would use; else recomputed.
 
     Returns
     -------
@@ -314,18 +368,22 @@ def detect_flats(
     r = np.asarray(r_um, dtype=float)
     n = r.shape[0]
     low = int(min(baseline_order, n // 4))
-    spec = np.fft.rfft(r)
+    spec = np.fft.rfft(r) if spectrum is None else spectrum
     line_opts = {
         "max_order": polygon_max_order,
         "min_amplitude_um": line_min_um,
         "ratio": line_ratio,
         "max_lines": max_lines,
     }
-    lines = polygon_lines(spec, n, low_order=low, **line_opts)
-    orders = np.concatenate((np.arange(1, low + 1), lines)).astype(int)
-    resid = r - _fourier_baseline(r, spec, orders, None)
-    # robust noise scale of the first residual (MAD; the dips are too short to move it)
-    sigma = _robust_sigma(resid)
+    key = (low, int(min(polygon_max_order, n // 4)), float(line_min_um), float(line_ratio))
+    if first_pass is not None and first_pass.key == (*key, int(max_lines)):
+        lines, resid, sigma = first_pass.lines, first_pass.residual_um, first_pass.sigma_um
+    else:
+        lines = polygon_lines(spec, n, low_order=low, **line_opts)
+        orders = np.concatenate((np.arange(1, low + 1), lines)).astype(int)
+        resid = r - _fourier_baseline(r, spec, orders, None)
+        # robust noise scale of the first residual (MAD; the dips are too short to move it)
+        sigma = _robust_sigma(resid)
     thr = max(min_depth_um, k_sigma * sigma)
     previous = None
     refined = False
@@ -358,8 +416,7 @@ def detect_flats(
     f = float(depth_fraction)
     shape = 1.0 - np.arccos(1.0 - 2.0 * f) / np.pi
     for s, ln in _runs(resid < -thr):
-        idx = np.arange(s, s + ln) % n
-        i_min = int(idx[np.argmin(resid[idx])])
+        i_min = _run_minimum(resid, s, ln)
         depth = -float(resid[i_min])
         level = -f * depth
         # walk outwards to the crossings of the depth-fraction level

@@ -595,7 +595,40 @@ def robust_closure_drift(
     mask : ndarray of bool or None
         The samples left out of the final fit (None: no dip, δ = δ₀).
     """
-    from wheelpoly_core.defects import polygon_lines  # lazy: defects is a sibling module
+    d, used, _ = _robust_closure(
+        r_um,
+        spectrum,
+        from_order=from_order,
+        low_order=low_order,
+        min_depth_um=min_depth_um,
+        k_sigma=k_sigma,
+        iterations=iterations,
+        tol_um=tol_um,
+        first_pass=first_pass,
+        join_window=join_window,
+    )
+    return d, used
+
+
+def _robust_closure(
+    r_um: np.ndarray,
+    spectrum: np.ndarray | None,
+    *,
+    from_order: int,
+    low_order: int,
+    min_depth_um: float,
+    k_sigma: float,
+    iterations: int,
+    tol_um: float,
+    first_pass: float,
+    join_window: float,
+):
+    """:func:`robust_closure_drift`, also returning the flat search's unmasked first pass
+    (a :class:`wheelpoly_core.defects.FirstPass`) when δ = δ₀ (no masked fit): the
+    residual e of step 2 is then the one :func:`~wheelpoly_core.defects.detect_flats`
+    starts from on the closure-corrected profile (orders 0 … low_order and the same lines
+    removed; the ramp δ₀·k/N is the one removed).  None otherwise."""
+    from wheelpoly_core.defects import FirstPass, polygon_lines  # lazy: sibling module
 
     r = np.asarray(r_um, dtype=float)
     n = r.shape[0]
@@ -611,7 +644,9 @@ def robust_closure_drift(
     base[0] = ps[0]
     base[smooth] = ps[smooth]
     resid = np.fft.irfft(ps - base, n)
-    thr = max(min_depth_um, k_sigma * _robust_sigma(resid))
+    sigma0 = _robust_sigma(resid)
+    thr = max(min_depth_um, k_sigma * sigma0)
+    first = FirstPass((low, min(top, n // 4), 5.0, 2.0, 12), lines, resid, sigma0)
     used = None
     d_prev = d
     near = max(1, min(n // 2, int(np.ceil(join_window * n))))
@@ -620,11 +655,11 @@ def robust_closure_drift(
         # shallow flat there above −thr (a 60 µm flat 7 mm from the start: δ₀ 50 µm off)
         mask = dip_support(resid, thr if i else first_pass * thr)
         if mask is None and i == 1:
-            return float(d0), None  # the candidates of the first pass were not dips
+            return float(d0), None, first  # the candidates of the first pass were not dips
         if mask is None or 2 * int(mask.sum()) > n:
             break  # no dip left (or dips over half the circle: nothing to fit outside)
         if i == 0 and not (mask[:near].any() or mask[n - near :].any()):
-            return float(d0), None  # dips only far from the join: δ₀'s bias is small there
+            return float(d0), None, first  # dips only far from the join: δ₀'s bias is small there
         if used is not None and np.array_equal(mask, used):
             break  # converged
         try:
@@ -646,25 +681,40 @@ def robust_closure_drift(
         d_prev = d
         if i == 0:
             thr = max(min_depth_um, k_sigma * _robust_sigma(resid[~mask]))
-    return float(d), used
+    return float(d), used, (first if used is None else None)
 
 
 def remove_closure(
-    r_um: np.ndarray, *, from_order: int = 60, robust: bool = True
+    r_um: np.ndarray, *, from_order: int = 60, robust: bool = True, hint: dict | None = None
 ) -> tuple[np.ndarray, float, np.ndarray]:
     """Remove the closure drift and the mean of a one-revolution record.
 
     Returns the periodic profile p_k = r_k − δ·k/N − mean, the drift δ [µm] (end-minus-start
     mismatch over one circumference) and p's rfft (orders 0 … N//2).  δ is
     :func:`robust_closure_drift` (default), or the plain spectral fit :func:`closure_drift`
-    with ``robust=False``; the two agree unless the record has a dip (a flat).
+    with ``robust=False``; the two agree unless the record has a dip (a flat).  A *hint*
+    dict receives ``"flat_first_pass"``: the robust fit's unmasked flat search, for
+    :func:`wheelpoly_core.defects.detect_flats` on p without order 1 (or None).
     """
     r = np.asarray(r_um, dtype=float)
     n = r.shape[0]
     spec = np.fft.rfft(r)
     top = min(from_order, max(n // 4, 1))
     if robust:
-        d, _ = robust_closure_drift(r, spec, from_order=top)
+        d, _, first = _robust_closure(
+            r,
+            spec,
+            from_order=top,
+            low_order=20,
+            min_depth_um=50.0,
+            k_sigma=5.0,
+            iterations=6,
+            tol_um=0.05,
+            first_pass=0.5,
+            join_window=0.1,
+        )
+        if hint is not None:
+            hint["flat_first_pass"] = first
     else:
         d = closure_drift(spec, n, from_order=top)
     spec = spec - d * ramp_response(n)
