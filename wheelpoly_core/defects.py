@@ -48,8 +48,11 @@ from dataclasses import asdict, dataclass
 from functools import lru_cache
 
 import numpy as np
+from scipy.linalg import get_lapack_funcs
 
 from wheelpoly_core.errors import InvalidParameter
+
+_dgesv = get_lapack_funcs("gesv", (np.zeros(1),))
 
 
 @dataclass(frozen=True)
@@ -212,13 +215,25 @@ def _fourier_baseline(
         out[0] = spec[0]
         out[orders] = spec[orders]
         return np.fft.irfft(out, n)
-    ph = np.outer(2 * np.pi / n * np.flatnonzero(mask), orders)
-    am = np.concatenate((np.ones((ph.shape[0], 1)), np.cos(ph), np.sin(ph)), axis=1)
+    km = np.flatnonzero(mask)
+    ph = np.outer(2 * np.pi / n * km, orders)
+    am = np.empty((km.shape[0], 2 * k + 1))
+    am[:, 0] = 1.0
+    np.cos(ph, out=am[:, 1 : k + 1])
+    np.sin(ph, out=am[:, k + 1 :])
     g = -(am.T @ am)
-    g[np.diag_indices_from(g)] += np.concatenate(([float(n)], np.full(2 * k, n / 2.0)))
+    diag = g.reshape(-1)[:: 2 * k + 2]  # a view of the diagonal
+    diag[0] += float(n)
+    diag[1:] += n / 2.0
     s = spec[orders]
-    atr = np.concatenate(([spec[0].real], s.real, -s.imag))
-    c = np.linalg.solve(g, atr - am.T @ r[mask])
+    atr = np.empty(2 * k + 1)
+    atr[0] = spec[0].real
+    atr[1 : k + 1] = s.real
+    atr[k + 1 :] = -s.imag
+    # LAPACK gesv (LU with partial pivoting), as numpy.linalg.solve, without its wrapping
+    _, _, c, info = _dgesv(g, atr - am.T @ r[km], overwrite_a=True, overwrite_b=True)
+    if info != 0:
+        raise np.linalg.LinAlgError("Singular matrix")
     out[0] = n * c[0]
     out[orders] = (n / 2.0) * (c[1 : k + 1] - 1j * c[k + 1 :])
     return np.fft.irfft(out, n)

@@ -466,8 +466,12 @@ def _first_at_or_above(resid: np.ndarray, i: int, level: float, step: int, chunk
     n = resid.shape[0]
     done = 0
     while done < n - 1:
-        idx = (i + step * (done + 1 + np.arange(chunk))) % n
-        above = resid[idx] >= level
+        lo = i + 1 + done if step > 0 else i - done - chunk
+        if 0 <= lo and lo + chunk <= n:  # no wrap: a slice (reversed going left)
+            seg = resid[lo : lo + chunk] if step > 0 else resid[lo : lo + chunk][::-1]
+        else:
+            seg = resid[(i + step * (done + 1 + np.arange(chunk))) % n]
+        above = seg >= level
         if above.any():
             return min(done + int(np.argmax(above)), n - 1)
         done += chunk
@@ -493,16 +497,11 @@ def dip_support(
         return None
     if below.all():
         return np.ones(n, dtype=bool)
-    # circular runs of `below`, as (start, length)
-    edges = np.flatnonzero(below != np.roll(below, 1))
-    if not below[edges[0]]:
-        edges = np.roll(edges, -1)
+    from wheelpoly_core.defects import _run_minimum, _runs, _set_circular  # lazy: sibling
+
     mask = np.zeros(n, dtype=bool)
     shape = 1.0 - np.arccos(0.5) / np.pi
-    minima = []
-    for s, e in zip(edges[0::2], edges[1::2], strict=True):
-        idx = np.arange(s, s + (e - s) % n) % n
-        minima.append(int(idx[np.argmin(resid[idx])]))
+    minima = [_run_minimum(resid, s, ln) for s, ln in _runs(below)]
     # deepest first; a run whose minimum is already covered (a dip split by noise at the
     # threshold) adds nothing
     for i_min in sorted(minima, key=lambda i: resid[i]):
@@ -513,7 +512,7 @@ def dip_support(
         right = _first_at_or_above(resid, i_min, level, 1)
         centre = i_min + (right - left) / 2.0
         half = (0.5 + spare) * (left + right + 1) / shape + spare_samples
-        mask[np.arange(int(np.floor(centre - half)), int(np.ceil(centre + half)) + 1) % n] = True
+        _set_circular(mask, int(np.floor(centre - half)), int(np.ceil(centre + half)))
     return mask
 
 

@@ -134,3 +134,43 @@ def test_analysis_flats_equal_unhinted_search(seed):
     for f, g in zip(a.flats, plain, strict=True):
         assert abs(f.position_mm - g.position_mm) < 1e-9
         assert abs(f.depth_mm - g.depth_mm) < 1e-12
+
+
+def _first_at_or_above_modular(resid, i, level, step, chunk=32):
+    """Previous ``profiles._first_at_or_above``: modular index arrays."""
+    n = resid.shape[0]
+    done = 0
+    while done < n - 1:
+        idx = (i + step * (done + 1 + np.arange(chunk))) % n
+        above = resid[idx] >= level
+        if above.any():
+            return min(done + int(np.argmax(above)), n - 1)
+        done += chunk
+    return n - 1
+
+
+def test_closure_extent_helper_equals_previous_formulation():
+    resid = np.random.default_rng(7).normal(0, 1, 131).cumsum()
+    for i in (0, 1, 31, 32, 65, 129, 130):
+        for level in (-2.0, 0.0, 2.0, 1e9):
+            for step in (1, -1):
+                for chunk in (1, 5, 32):
+                    assert profiles._first_at_or_above(
+                        resid, i, level, step, chunk
+                    ) == _first_at_or_above_modular(resid, i, level, step, chunk)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_masked_fourier_baseline_equals_lstsq(seed):
+    # the normal equations (LAPACK gesv) against a least-squares fit of the design matrix
+    r = _record(seed + 1)
+    rng = np.random.default_rng(seed)
+    orders = np.concatenate((np.arange(1, 21), np.sort(rng.choice(np.arange(21, 61), 5, False))))
+    mask = np.zeros(N, dtype=bool)
+    for start in rng.integers(0, N, 1 + seed):
+        mask[np.arange(start, start + rng.integers(20, 120)) % N] = True
+    base = defects._fourier_baseline(r, np.fft.rfft(r), orders, mask)
+    ph = np.outer(TH, orders)
+    a = np.column_stack((np.ones(N), np.cos(ph), np.sin(ph)))
+    c, *_ = np.linalg.lstsq(a[~mask], r[~mask], rcond=None)
+    np.testing.assert_allclose(base, a @ c, rtol=0, atol=1e-9)
