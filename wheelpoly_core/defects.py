@@ -199,6 +199,16 @@ def polygon_lines(
     return np.sort(lines)
 
 
+@lru_cache(maxsize=16)
+def _unit_circle(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """cos(2πj/N) and sin(2πj/N), j = 0 … N−1 (a table: indexing is cheaper than cos/sin)."""
+    ph = (2 * np.pi / n) * np.arange(n)
+    cos_t, sin_t = np.cos(ph), np.sin(ph)
+    cos_t.setflags(write=False)
+    sin_t.setflags(write=False)
+    return cos_t, sin_t
+
+
 def _fourier_baseline(
     r: np.ndarray, spec: np.ndarray, orders: np.ndarray, mask: np.ndarray | None
 ) -> np.ndarray:
@@ -216,11 +226,14 @@ def _fourier_baseline(
         out[orders] = spec[orders]
         return np.fft.irfft(out, n)
     km = np.flatnonzero(mask)
-    ph = np.outer(2 * np.pi / n * km, orders)
+    # cos/sin(2π·k·n/N) from a table of one period: (k·n) mod N indexes it exactly
+    cos_t, sin_t = _unit_circle(n)
+    j = np.outer(km, orders)
+    j %= n
     am = np.empty((km.shape[0], 2 * k + 1))
     am[:, 0] = 1.0
-    np.cos(ph, out=am[:, 1 : k + 1])
-    np.sin(ph, out=am[:, k + 1 :])
+    np.take(cos_t, j, out=am[:, 1 : k + 1])
+    np.take(sin_t, j, out=am[:, k + 1 :])
     g = -(am.T @ am)
     diag = g.reshape(-1)[:: 2 * k + 2]  # a view of the diagonal
     diag[0] += float(n)
