@@ -185,9 +185,41 @@ def _float_opt(options: dict, name: str) -> float | None:
         ) from None
 
 
-def _ingest_profile_sync(session: Session, settings: Settings, **kw):
-    result = ingest.ingest_profile(session, settings, **kw)
-    return profile_out(result.record), result
+def _check_fmt(fmt: str | None, allowed: tuple[str, ...]) -> None:
+    """422 naming ``fmt`` unless it is None (sniff) or one of *allowed*."""
+    if fmt is not None and fmt not in allowed:
+        raise Problem(
+            422,
+            f"fmt: use {', '.join(allowed[:-1])} or {allowed[-1]}",
+            title="Invalid input",
+            errors=[field_error("fmt", "unknown format")],
+        )
+
+
+async def _run_ingest(
+    request: Request,
+    response: Response,
+    session: Session,
+    settings: Settings,
+    *,
+    kind: str,
+    **kw,
+):
+    """Run the ingest service for *kind* (``profile`` | ``axlebox``) in the thread pool (CPU
+    work off the event loop), count it, and set 201/200 and ``Location``."""
+    ingest_fn, to_out, collection = {
+        "profile": (ingest.ingest_profile, profile_out, "profiles"),
+        "axlebox": (ingest.ingest_recording, recording_out, "axlebox-recordings"),
+    }[kind]
+
+    def work():
+        result = ingest_fn(session, settings, **kw)
+        return to_out(result.record), result
+
+    out, result = await run_in_threadpool(work)
+    request.app.state.metrics.uploads.labels(kind, str(result.created).lower()).inc()
+    _respond(result, response, collection)
+    return out
 
 
 @router.post(
@@ -229,26 +261,19 @@ async def upload_profile(
             "json",
             False,
         )
-    if fmt is not None and fmt not in ("dat", "csv", "json"):
-        raise Problem(
-            422,
-            "fmt: use dat, csv or json",
-            title="Invalid input",
-            errors=[field_error("fmt", "unknown format")],
-        )
-    out, result = await run_in_threadpool(
-        _ingest_profile_sync,
+    _check_fmt(fmt, ("dat", "csv", "json"))
+    return await _run_ingest(
+        request,
+        response,
         session,
         settings,
+        kind="profile",
         data=data,
         meta=_meta(pos),
         filename=filename,
         fmt=fmt,
         allow_partial=allow_partial,
     )
-    request.app.state.metrics.uploads.labels("profile", str(result.created).lower()).inc()
-    _respond(result, response, "profiles")
-    return out
 
 
 def _json_recording_bytes(doc: RecordingJSON) -> tuple[bytes, float | None]:
@@ -285,11 +310,6 @@ def _json_recording_bytes(doc: RecordingJSON) -> tuple[bytes, float | None]:
     return buf.getvalue(), speed
 
 
-def _ingest_recording_sync(session: Session, settings: Settings, **kw):
-    result = ingest.ingest_recording(session, settings, **kw)
-    return recording_out(result.record), result
-
-
 @router.post(
     "/axlebox-recordings",
     status_code=201,
@@ -321,21 +341,17 @@ async def upload_recording(
         )
         fmt, unit = options.get("fmt"), options.get("unit")
         fs, speed = _float_opt(options, "sample_rate_hz"), _float_opt(options, "speed_kmh")
-        if fmt is not None and fmt not in ("csv", "parquet"):
-            raise Problem(
-                422,
-                "fmt: use csv or parquet",
-                title="Invalid input",
-                errors=[field_error("fmt", "unknown format")],
-            )
+        _check_fmt(fmt, ("csv", "parquet"))
     else:
         doc = _validate(RecordingJSON, await _json_body(request), "body")
         data, speed = _json_recording_bytes(doc)
         pos, filename, fmt, unit, fs = doc, None, "parquet", None, doc.sample_rate_hz
-    out, result = await run_in_threadpool(
-        _ingest_recording_sync,
+    return await _run_ingest(
+        request,
+        response,
         session,
         settings,
+        kind="axlebox",
         data=data,
         meta=_meta(pos),
         filename=filename,
@@ -344,9 +360,6 @@ async def upload_recording(
         sample_rate_hz=fs,
         speed_kmh=speed,
     )
-    request.app.state.metrics.uploads.labels("axlebox", str(result.created).lower()).inc()
-    _respond(result, response, "axlebox-recordings")
-    return out
 
 
 #: Stored measurements never change: their ETag is the content hash, cacheable for a day.
