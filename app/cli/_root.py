@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 from typing import NoReturn
 
 import typer
@@ -28,3 +29,19 @@ def fail(message: str, code: int = 2) -> NoReturn:
     """Print a one-line error message to stderr and exit with *code* (never 0)."""
     print(f"wheelpoly: error: {message}", file=sys.stderr)
     raise typer.Exit(code)
+
+
+def read_input(path: Path) -> bytes:
+    """The bytes of *path*, or a one-line error naming the file and the reason."""
+    try:
+        return path.read_bytes()
+    except OSError as exc:
+        fail(f"cannot read {path}: {exc.strerror or exc}")
+
+
+def read_text_input(path: Path) -> str:
+    """The UTF-8 text of *path*, or a one-line error (unreadable, or not UTF-8)."""
+    try:
+        return read_input(path).decode("utf-8")
+    except UnicodeDecodeError as exc:
+        fail(f"cannot read {path}: not UTF-8 text (byte {exc.start})")

@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from app.cli._root import analyze_app, fail
+from app.cli._root import analyze_app, fail, read_input
 
 
 @analyze_app.command("profile")
@@ -59,10 +59,7 @@ def analyze_profile_cmd(
             band_t = (lo, hi)
         except ValueError:
             fail(f"--band: expected LOW-HIGH (e.g. 10-30), got {band!r}")
-    try:
-        data = path.read_bytes()
-    except OSError as exc:
-        fail(f"cannot read {path}: {exc.strerror or exc}")
+    data = read_input(path)
     try:
         profile = read_profile(data, filename=path.name, fmt=fmt)
         result = analyze_profile(

@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from app.cli._root import analyze_app, fail
+from app.cli._root import analyze_app, fail, read_input
 
 
 @analyze_app.command("axlebox")
@@ -48,10 +48,7 @@ def analyze_axlebox(
     from wheelpoly_core.errors import InvalidInput
     from wheelpoly_core.formats import read_axlebox
 
-    try:
-        data = path.read_bytes()
-    except OSError as exc:
-        fail(f"cannot read {path}: {exc.strerror or exc}")
+    data = read_input(path)
     try:
         rec = read_axlebox(
             data, filename=path.name, unit=unit, sample_rate_hz=sample_rate_hz,

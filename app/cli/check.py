@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from app.cli._root import check_app, fail
+from app.cli._root import check_app, fail, read_text_input
 
 
 @check_app.command("en15313")
@@ -36,11 +36,7 @@ def check_en15313(
     try:
         tab = None
         if table is not None:
-            try:
-                text = table.read_text(encoding="utf-8")
-            except OSError as exc:
-                fail(f"cannot read {table}: {exc.strerror or exc}")
-            tab = en15313.load_table(text, source=table.name)
+            tab = en15313.load_table(read_text_input(table), source=table.name)
         flat = en15313.check_flat(
             flat_length_mm,
             axle_load_t=axle_load_t,

@@ -9,7 +9,7 @@ from typing import Annotated
 
 import typer
 
-from app.cli._root import cli, fail
+from app.cli._root import cli, fail, read_text_input
 
 
 def _parse_sets(items: list[str] | None) -> dict[str, str]:
@@ -29,11 +29,7 @@ def load_scenario(scenario_path: Path | None, sets: list[str] | None):
 
     try:
         if scenario_path is not None:
-            try:
-                text = scenario_path.read_text(encoding="utf-8")
-            except OSError as exc:
-                fail(f"cannot read {scenario_path}: {exc.strerror or exc}")
-            scenario = Scenario.from_json(text)
+            scenario = Scenario.from_json(read_text_input(scenario_path))
         else:
             scenario = Scenario()
         return scenario.with_overrides(_parse_sets(sets))
