@@ -187,6 +187,17 @@ class Settings(BaseSettings):
         "is a 422 with the estimate (full mode: cars × iterations × (revolutions + 1) × "
         "0.5 s; screening: wheels × 0.03 s).",
     )
+    small_job_cost_s: float = Field(
+        60.0,
+        ge=0,
+        description="Jobs whose estimated worker time is at most this [s] run in the small-job "
+        "lane: their own coordinator threads and task thread (Dask: a higher task priority), "
+        "so a one-wheel job does not wait behind another caller's large job; 0 turns the lane "
+        "off.",
+    )
+    small_job_workers: int = Field(
+        1, ge=1, le=8, description="Task threads of the in-process runner's small-job lane."
+    )
     max_active_jobs_per_key: int = Field(
         4,
         ge=1,

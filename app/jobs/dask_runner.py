@@ -23,7 +23,7 @@ from __future__ import annotations
 import threading
 import time
 
-from app.jobs.runner import ExecutorUnavailable, InlineRunner
+from app.jobs.runner import SMALL_JOB_PRIORITY, ExecutorUnavailable, InlineRunner, PriorityView
 
 __all__ = ["DaskExecutor", "DaskRunner", "SchedulerUnavailable"]
 
@@ -110,8 +110,8 @@ class DaskExecutor:
         c = self.client
         return c is None or c.status != "running" or _lost_scheduler(exc)
 
-    def submit(self, fn, *args):
-        f = self.connected().submit(fn, *args, pure=False)
+    def submit(self, fn, *args, priority: int = 0):
+        f = self.connected().submit(fn, *args, pure=False, priority=priority)
         self.futures.append(f)
         return f
 
@@ -161,3 +161,7 @@ class DaskRunner(InlineRunner):
             address=self.settings.dask_scheduler,
             connect_timeout_s=self.settings.dask_connect_timeout_s,
         )
+
+    def _make_small_executor(self):
+        """The small lane shares the cluster; its tasks go first (higher priority)."""
+        return PriorityView(self._executor, SMALL_JOB_PRIORITY)

@@ -10,6 +10,13 @@ is older than the lease (once; failed on a second interruption) and submits queu
 Runners: :class:`InlineRunner` (threads in the service) and
 :class:`app.jobs.dask_runner.DaskRunner` (``WHEELPOLY_DASK_SCHEDULER``); both run the same
 coordinator, only the executor of the per-bogie tasks differs.
+
+Two lanes (issue 16, item 9: "keep small jobs moving"): a job whose estimated worker time
+(:func:`app.services.forecast_jobs.stored_job_cost_s`) is at most ``small_job_cost_s`` runs in
+the *small* lane — its own coordinator threads and, in process, its own task thread(s)
+(``small_job_workers``); on Dask its tasks carry a higher scheduler priority
+(:data:`SMALL_JOB_PRIORITY`). A one-wheel job then starts at once even while the large lane
+is busy with another caller's full-mode job for hours; the large lane is FIFO as before.
 """
 
 from __future__ import annotations
@@ -30,6 +37,10 @@ from app.db.models import ForecastJob
 log = logging.getLogger("wheelpoly.jobs")
 
 Task = Callable[[int, sessionmaker], None]
+
+SMALL, LARGE = "small", "large"
+#: Dask task priority of the small lane's tasks (the large lane's are 0; higher runs first)
+SMALL_JOB_PRIORITY = 10
 
 
 class ExecutorUnavailable(RuntimeError):
@@ -77,6 +88,25 @@ class ThreadExecutor:
         self._pool.shutdown(wait=True, cancel_futures=True)
 
 
+class PriorityView:
+    """An executor seen with one task priority: ``submit`` passes ``priority=`` to *base*
+    (a :class:`app.jobs.dask_runner.DaskExecutor`); everything else is *base*'s. Its
+    ``shutdown`` does nothing (the base belongs to the runner)."""
+
+    def __init__(self, base, priority: int):
+        self._base = base
+        self.priority = int(priority)
+
+    def submit(self, fn, *args):
+        return self._base.submit(fn, *args, priority=self.priority)
+
+    def shutdown(self) -> None:
+        pass
+
+    def __getattr__(self, name):
+        return getattr(self._base, name)
+
+
 def make_forecast_task(settings, executor) -> Task:
     """The forecast task (:func:`app.jobs.tasks.run_forecast_job`) on *executor*."""
     from app.jobs.tasks import run_forecast_job
@@ -100,7 +130,9 @@ def stop_all_sweeps() -> None:
 
 class InlineRunner:
     """Runs jobs in the service process: coordinators in a small thread pool, their tasks in
-    a bounded pool of ``settings.forecast_workers`` threads (or *task* for tests)."""
+    a bounded pool of ``settings.forecast_workers`` threads (or *task* for tests); small jobs
+    in their own lane (module docstring): two coordinator threads and
+    ``settings.small_job_workers`` task threads."""
 
     name = "inline"
 
@@ -115,31 +147,69 @@ class InlineRunner:
 
         self._factory = session_factory
         self.settings = settings or Settings()
-        self._executor = None
+        self._executor = self._small_executor = None
+        small_task = task
         if task is None:
             self._executor = self._make_executor()
+            self._small_executor = self._make_small_executor()
             task = make_forecast_task(self.settings, self._executor)
+            small_task = make_forecast_task(self.settings, self._small_executor)
         self._task = task
+        self._small_task = small_task
         self._pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="wheelpoly-job")
+        self._small_pool = ThreadPoolExecutor(
+            max_workers=2, thread_name_prefix="wheelpoly-small-job"
+        )
         self.futures: dict[int, Future] = {}
+        self.lanes: dict[int, str] = {}
         self._stop = threading.Event()
         self._sweeper: threading.Thread | None = None
 
     def _make_executor(self):
         return ThreadExecutor(self.settings.forecast_workers)
 
+    def _make_small_executor(self):
+        return ThreadExecutor(self.settings.small_job_workers)
+
+    def use_executor(self, executor, small_executor=None) -> None:
+        """Run both lanes' tasks on *executor* (and *small_executor* for the small lane when
+        given), shutting down the ones they replace (tests: an executor with faults)."""
+        for old in {id(e): e for e in (self._executor, self._small_executor) if e}.values():
+            if old not in (executor, small_executor):
+                old.shutdown()
+        self._executor = executor
+        self._small_executor = small_executor or executor
+        self._task = make_forecast_task(self.settings, self._executor)
+        self._small_task = make_forecast_task(self.settings, self._small_executor)
+
+    def lane(self, session: Session, job_id: int) -> str:
+        """:data:`SMALL` when job *job_id*'s estimated cost is at most
+        ``settings.small_job_cost_s``, else :data:`LARGE` (also when it cannot be estimated)."""
+        from app.services.forecast_jobs import stored_job_cost_s
+
+        limit = self.settings.small_job_cost_s
+        job = session.get(ForecastJob, job_id)
+        if job is None or limit <= 0:
+            return LARGE
+        cost = stored_job_cost_s(session, job)
+        return SMALL if cost is not None and cost <= limit else LARGE
+
     def submit(self, job_id: int) -> None:
         with self._factory() as session:
             repo.mark_runner(session, job_id, self.name)
             session.commit()
-        self.futures[job_id] = self._pool.submit(self._run, job_id)
+            lane = self.lane(session, job_id)
+            session.rollback()
+        self.lanes[job_id] = lane
+        pool = self._small_pool if lane == SMALL else self._pool
+        self.futures[job_id] = pool.submit(self._run, job_id, lane)
 
     def readiness(self) -> str | None:
         """None when the runner can take work, else the reason (``/readyz``)."""
         check = getattr(self._executor, "readiness", None)
         return None if check is None else check()
 
-    def _run(self, job_id: int) -> None:
+    def _run(self, job_id: int, lane: str = LARGE) -> None:
         from app.jobs.tasks import OWNER, claim
 
         try:
@@ -149,7 +219,7 @@ class InlineRunner:
                 return
             if not claim(self._factory, job_id):
                 return  # cancelled, finished or taken by another process
-            self._task(job_id, self._factory)
+            (self._small_task if lane == SMALL else self._task)(job_id, self._factory)
         except ExecutorUnavailable as exc:  # lost during the job: back to the queue
             self._report_unavailable(str(exc))
             from app.db.session import writing
@@ -220,8 +290,9 @@ class InlineRunner:
         _SWEEPING.discard(self)
         self._stop.set()
         self._pool.shutdown(wait=True, cancel_futures=False)
-        if self._executor is not None:
-            self._executor.shutdown()
+        self._small_pool.shutdown(wait=True, cancel_futures=False)
+        for executor in {id(e): e for e in (self._executor, self._small_executor) if e}.values():
+            executor.shutdown()
 
 
 def make_runner(session_factory: sessionmaker, settings) -> JobRunner:

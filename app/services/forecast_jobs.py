@@ -33,6 +33,7 @@ __all__ = [
     "plan_page",
     "plan_rows",
     "scoped_idempotency_key",
+    "stored_job_cost_s",
 ]
 
 PLAN_COLUMNS = [
@@ -105,6 +106,18 @@ def estimate_cost_s(session: Session, body: ForecastIn, n_wheels: int) -> tuple[
         f"{FULL_S_PER_CAR_REVOLUTION} s"
     )
     return cost, how
+
+
+def stored_job_cost_s(session: Session, job: ForecastJob) -> float | None:
+    """The estimated worker time [s] of a stored job (its request read again), or None when
+    the request no longer reads as a :class:`ForecastIn` (the runner then treats it as large)."""
+    from pydantic import ValidationError
+
+    try:
+        body = ForecastIn.model_validate(job.request or {})
+    except ValidationError:
+        return None
+    return estimate_cost_s(session, body, int(job.n_wheels or 0))[0]
 
 
 def _check_limits(session: Session, body: ForecastIn, n: int, key_id, settings) -> float:

@@ -119,11 +119,7 @@ def test_a_job_lost_to_an_outage_is_requeued_and_resumes(app, settings):
         jid = job.id
     outage = _OutageExecutor(n_ok=3)  # 3 of the 16 bogie tasks ran before the outage
     runner = InlineRunner(factory, settings=settings)
-    runner._executor.shutdown()
-    runner._executor = outage
-    from app.jobs.runner import make_forecast_task
-
-    runner._task = make_forecast_task(settings, outage)
+    runner.use_executor(outage)  # both lanes (this 64-wheel screening is a small job)
     try:
         runner.submit(jid)
         runner.futures[jid].result(timeout=120)
@@ -136,7 +132,7 @@ def test_a_job_lost_to_an_outage_is_requeued_and_resumes(app, settings):
             assert len(kept) == 12 and all(r.error is None for r in kept)  # 3 bogies x 4
         # the scheduler is back: the next sweep runs the job to the end, resuming
         healthy = ThreadExecutor(2)
-        runner._executor, runner._task = healthy, make_forecast_task(settings, healthy)
+        runner.use_executor(healthy)
         runner.sweep()
         runner.futures[jid].result(timeout=120)
         with factory() as s:

@@ -1,0 +1,218 @@
+"""Small jobs keep moving (issue 16, item 9): a job whose estimated worker time is at most
+``small_job_cost_s`` runs in its own lane — its own coordinator threads and task thread in
+process, a higher task priority on Dask — so a one-wheel forecast is not queued behind
+another caller's hours-long full-mode job.
+
+Each test fails before the lanes existed: the coordinator pool (2 threads) or the task pool
+(``forecast_workers`` threads) was shared first-come first-served."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import pytest
+
+from app.db.models import ForecastJob
+from tests.app.fleet_helpers import TRAINSET, load_fleet
+
+pytestmark = pytest.mark.committed  # runner threads read and write through their own sessions
+
+WAIT_S = 60.0  # only stops a hung test; every wait is on a state
+
+
+def _wait(predicate, what: str, timeout_s: float = WAIT_S):
+    deadline = time.monotonic() + timeout_s
+    while not (value := predicate()):
+        assert time.monotonic() < deadline, f"still waiting for {what}"
+        time.sleep(0.02)
+    return value
+
+
+def _job(factory, request: dict, n_wheels: int) -> int:
+    with factory() as s:
+        job = ForecastJob(request=request, status="queued", n_wheels=n_wheels)
+        s.add(job)
+        s.commit()
+        return job.id
+
+
+def _status(factory, jid: int) -> str:
+    with factory() as s:
+        return s.get(ForecastJob, jid).status
+
+
+FULL_CAR = {"trainset": TRAINSET, "mode": "full", "speed_kmh": 300.0}  # 8 cars × 50 × 16 × 0.5 s
+
+
+def test_lane_follows_the_cost_estimate(app, settings):
+    from app.jobs.runner import LARGE, SMALL, InlineRunner
+
+    factory = app.state.sessionmaker
+    keys = load_fleet(factory, settings)
+    one = _job(factory, {"wheels": keys[:1], "speed_kmh": 300.0}, 1)  # 1 × 0.03 s
+    trainset = _job(factory, {"trainset": TRAINSET, "speed_kmh": 300.0}, 64)  # 1.92 s
+    full = _job(factory, FULL_CAR, 64)  # 3 200 s
+    # 1 car × 2 iterations × (3 + 1) revolutions × 0.5 s = 4 s
+    short_full = _job(factory, {"wheels": keys[:2], "mode": "full", "speed_kmh": 300.0,
+                                "iterations": 2, "revolutions": 3}, 2)  # fmt: skip
+    broken = _job(factory, {"speed_kmh": "fast"}, 1)  # no longer reads as a request
+    cases = [(one, SMALL), (trainset, SMALL), (full, LARGE), (short_full, SMALL), (broken, LARGE)]
+    runner = InlineRunner(factory, task=lambda *a: None, settings=settings)
+    off = InlineRunner(
+        factory, task=lambda *a: None, settings=settings.model_copy(update={"small_job_cost_s": 0})
+    )
+    tight = InlineRunner(
+        factory, task=lambda *a: None, settings=settings.model_copy(update={"small_job_cost_s": 4})
+    )
+    try:
+        with factory() as s:
+            assert [runner.lane(s, jid) for jid, _ in cases] == [lane for _, lane in cases]
+            assert {off.lane(s, jid) for jid, _ in cases} == {LARGE}  # 0 turns the lane off
+            assert tight.lane(s, short_full) == SMALL  # at most the limit: 4 s ≤ 4 s
+            assert tight.lane(s, trainset) == SMALL
+            assert tight.lane(s, full) == LARGE
+    finally:
+        for r in (runner, off, tight):
+            r.shutdown()
+
+
+def test_a_small_job_starts_while_both_large_coordinators_are_busy(app, settings):
+    """Two large jobs hold the large lane's two coordinator threads; a one-wheel job starts
+    and ends at once (before: it waited for one of them to finish)."""
+    from app.jobs.runner import InlineRunner
+
+    factory = app.state.sessionmaker
+    keys = load_fleet(factory, settings)
+    release = threading.Event()
+    started: list[int] = []
+    large = {_job(factory, FULL_CAR, 64), _job(factory, FULL_CAR, 64)}
+
+    def task(job_id, _factory):
+        started.append(job_id)
+        if job_id in large:
+            release.wait(WAIT_S)
+
+    runner = InlineRunner(factory, task=task, workers=2, settings=settings)
+    try:
+        for jid in sorted(large):
+            runner.submit(jid)
+        _wait(lambda: large <= set(started), "both large jobs to start")
+        small = _job(factory, {"wheels": keys[:1], "speed_kmh": 300.0}, 1)
+        runner.submit(small)
+        runner.futures[small].result(timeout=WAIT_S)
+        assert small in started
+        assert not any(runner.futures[j].done() for j in large)  # still running
+    finally:
+        release.set()
+        runner.shutdown()
+
+
+def test_a_one_wheel_forecast_is_not_queued_behind_a_full_job(app, settings, monkeypatch):
+    """The real coordinator: a full-mode car task holds the only large-lane task thread (as
+    an hours-long car would); a one-wheel screening job's task runs on the small lane's own
+    thread and the job succeeds (before: its task waited in the same pool)."""
+    import app.jobs.tasks as tasks
+    from app.jobs.runner import InlineRunner
+
+    factory = app.state.sessionmaker
+    keys = load_fleet(factory, settings)
+    in_car = threading.Event()
+    release = threading.Event()
+
+    def endless_car(*args, **kwargs):
+        in_car.set()
+        release.wait(WAIT_S)
+        raise RuntimeError("stopped by the test")
+
+    monkeypatch.setattr(tasks, "full_car_group", endless_car)
+    s = settings.model_copy(update={"forecast_workers": 1, "forecast_task_timeout_s": 600.0})
+    runner = InlineRunner(factory, settings=s, workers=2)
+    car1 = [k for k in keys if k.startswith(f"{TRAINSET}/1/")]
+    try:
+        big = _job(factory, {"wheels": car1, "mode": "full", "speed_kmh": 300.0}, len(car1))
+        runner.submit(big)
+        _wait(in_car.is_set, "the full job's car task to start")
+        small = _job(factory, {"wheels": keys[-1:], "speed_kmh": 300.0}, 1)
+        runner.submit(small)
+        runner.futures[small].result(timeout=WAIT_S)
+        assert _status(factory, small) == "succeeded"
+        assert _status(factory, big) == "running"
+        assert (runner.lanes[big], runner.lanes[small]) == ("large", "small")
+    finally:
+        release.set()
+        runner.shutdown()
+
+
+class _Client:
+    """A stand-in ``distributed.Client`` that records each submission's keyword arguments."""
+
+    status = "running"
+
+    def __init__(self):
+        self.calls: list[dict] = []
+
+    def submit(self, fn, *args, **kwargs):
+        self.calls.append(kwargs)
+        return None
+
+
+def test_dask_small_lane_tasks_carry_a_higher_priority(app, settings):
+    from app.jobs.dask_runner import DaskRunner
+    from app.jobs.runner import SMALL_JOB_PRIORITY
+
+    client = _Client()
+    runner = DaskRunner(
+        app.state.sessionmaker, settings=settings.model_copy(update={"dask_scheduler": "x"}),
+        client=client,
+    )  # fmt: skip
+    try:
+        runner._executor.submit(print, 1)
+        runner._small_executor.submit(print, 2)
+        assert [c["priority"] for c in client.calls] == [0, SMALL_JOB_PRIORITY]
+        assert all(c["pure"] is False for c in client.calls)
+        assert SMALL_JOB_PRIORITY > 0  # distributed runs higher priorities first
+        assert runner._small_executor.local is False  # the rest is the shared executor's
+    finally:
+        runner._executor.client = None  # nothing to close
+        runner.shutdown()
+
+
+def test_dask_runs_the_small_lane_first(settings):
+    """On a real (in-process, one-thread) cluster, with the worker busy, a small-lane task
+    submitted after five large-lane tasks runs before those still in the scheduler's queue.
+    (The priority orders the scheduler's queue: a task already sent to a worker is not
+    overtaken. Which ones are sent early is Dask's queuing heuristic — the first tasks of a
+    group, until it counts as "root-ish" (more tasks than 2 × threads); seen here: two.)"""
+    distributed = pytest.importorskip("distributed")
+    import dask
+
+    from app.jobs.dask_runner import DaskExecutor
+    from app.jobs.runner import SMALL_JOB_PRIORITY, PriorityView
+
+    with (
+        dask.config.set({"distributed.scheduler.worker-saturation": 1.0}),  # the default 1.1
+        distributed.LocalCluster(
+            n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None
+        ) as cluster,
+        distributed.Client(cluster, set_as_default=False) as client,
+    ):
+        ex = DaskExecutor(client)
+        gate = distributed.Event("gate", client=client)
+        order = distributed.Queue("order", client=client)
+
+        def blocker():
+            distributed.Event("gate").wait(WAIT_S)
+
+        def mark(name):
+            distributed.Queue("order").put(name)
+
+        first = ex.submit(blocker)
+        _wait(lambda: client.processing() and any(client.processing().values()), "the blocker")
+        late = [ex.submit(mark, f"large{i}") for i in range(5)]
+        small = PriorityView(ex, SMALL_JOB_PRIORITY).submit(mark, "small")
+        gate.set()
+        distributed.wait([first, *late, small], timeout=WAIT_S)
+        got = [order.get(timeout=WAIT_S) for _ in range(6)]
+        assert got.index("small") <= 2, got  # before large2–large4 (FIFO: after them)
+        assert [g for g in got if g != "small"] == [f"large{i}" for i in range(5)]  # FIFO
