@@ -278,6 +278,44 @@ def keys_create(
     print(token)
 
 
+@samples_app.command("migrate")
+def samples_migrate(
+    batch: Annotated[int, typer.Option(help="Rows per transaction.")] = 200,
+    dry_run: Annotated[
+        bool, typer.Option("--dry-run", help="Count what would move; change nothing.")
+    ] = False,
+    database_url: Annotated[str | None, typer.Option(help="Database URL.")] = None,
+    data_dir: Annotated[Path | None, typer.Option(help="Data directory.")] = None,
+) -> None:
+    """Move the samples of rows stored in the database (uploads made with
+    WHEELPOLY_SAMPLES_STORAGE=database, or before sample files) into sample files under
+    WHEELPOLY_SAMPLES_URL. Safe while the service runs, resumable (run it again after an
+    interruption), never leaves a row without its samples. Prints the counts as JSON."""
+    import json
+
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
+
+    from app.db.session import make_engine, make_sessionmaker
+    from app.services.samples import migrate_to_files
+
+    if not 1 <= batch <= 10_000:
+        fail(f"--batch {batch}: give 1 to 10 000")
+    settings = _settings(data_dir, database_url)
+    columns = ("{task.description}", BarColumn(), MofNCompleteColumn(), TimeRemainingColumn())
+    with Progress(*columns, transient=True, disable=not sys.stderr.isatty()) as bar:
+        task = bar.add_task("samples to files", total=None)
+        try:
+            engine = make_engine(settings.effective_database_url)
+            report = migrate_to_files(
+                make_sessionmaker(engine), settings, batch=batch, dry_run=dry_run,
+                progress=lambda n, total: bar.update(task, completed=n, total=total),
+            )  # fmt: skip
+            engine.dispose()
+        except Exception as exc:
+            fail(f"migration failed: {type(exc).__name__}: {exc}".splitlines()[0])
+    print(json.dumps(report.to_dict()))
+
+
 @samples_app.command("collect")
 def samples_collect(
     grace_s: Annotated[

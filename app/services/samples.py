@@ -33,9 +33,11 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from app.core.config import Settings
 from app.db import repositories as repo
-from app.db.sample_files import SampleStore, store_for
+from app.db.sample_files import SampleStore, sample_key, store_for
+from app.db.session import writing
 
-__all__ = ["CollectReport", "SampleCollector", "collect_orphans"]
+__all__ = ["CollectReport", "MigrateReport", "SampleCollector", "collect_orphans",
+           "migrate_to_files"]  # fmt: skip
 
 log = logging.getLogger("wheelpoly")
 
@@ -142,3 +144,93 @@ class SampleCollector:
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=5)
+
+
+@dataclass(frozen=True)
+class MigrateReport:
+    """What one migration of in-row samples to sample files did."""
+
+    rows: int  #: rows that held their samples in the row when the migration started
+    moved: int  #: rows that now name their file instead
+    bytes_moved: int  #: sample bytes taken out of the database
+    skipped: int  #: rows changed meanwhile by someone else (left as they were)
+    remaining: int  #: rows still holding their samples in the row afterwards
+    dry_run: bool
+
+    def to_dict(self) -> dict[str, int | bool]:
+        return dict(self.__dict__)
+
+
+def migrate_to_files(
+    factory: sessionmaker[Session],
+    settings: Settings,
+    *,
+    batch: int = 200,
+    dry_run: bool = False,
+    store: SampleStore | None = None,
+    progress=None,
+) -> MigrateReport:
+    """Move the samples of rows written with ``samples_storage = "database"`` (or before
+    sample files existed) into sample files under ``settings.samples_url`` (issue 17, item 5).
+
+    Per row, with the upload's guarantees (module :mod:`app.db.sample_files`): the file is
+    written under the row's content hash and read back (the bytes must be equal) *before*
+    the row's transaction names it and drops the in-row copy — so no row is ever without its
+    samples; a crash in between leaves at most an orphan file, which the collector removes
+    (or the next run names: the key is the same). The row update is a compare-and-set on
+    "still in the row", so a concurrent run, or a correction, is never overwritten.
+    Resumable: a new run picks up the rows still in the row. ``progress(done, total)`` is
+    called after every batch. *dry_run* counts what would move and touches nothing."""
+    from app.db.models import AxleboxRecording, Profile
+
+    if batch < 1:
+        raise ValueError(f"batch: {batch} must be at least 1")
+    store = store or store_for(settings)
+    models = ((Profile, "profile"), (AxleboxRecording, "axlebox"))
+    with factory() as session:
+        totals = {kind: repo.count_in_row_samples(session, m) for m, kind in models}
+        session.rollback()
+    total = sum(totals.values())
+    moved = skipped = nbytes = done = 0
+    if dry_run:
+        with factory() as session:
+            for model, _kind in models:
+                after = 0
+                while rows := repo.in_row_samples(session, model, after, batch):
+                    nbytes += sum(len(b) for _, _, b in rows)
+                    after = rows[-1][0]
+            session.rollback()
+        return MigrateReport(total, 0, nbytes, 0, total, True)
+    for model, kind in models:
+        after = 0
+        while True:
+            with factory() as session:
+                rows = repo.in_row_samples(session, model, after, batch)
+                session.rollback()
+            if not rows:
+                break
+            after = rows[-1][0]
+            written = []
+            for rid, content_hash, blob in rows:
+                key = sample_key(kind, content_hash)
+                store.put(key, blob)
+                if store.get(key) != blob:
+                    raise OSError(f"sample file {key} reads back other bytes than were written")
+                written.append((rid, key, blob))
+            with factory() as session, writing(session):
+                ok = [w for w in written if repo.move_samples_to_file(session, model, w[0], w[1])]
+                session.commit()
+            for _rid, key, blob in ok:  # as an upload does after its commit
+                store.ensure(key, blob)
+            moved += len(ok)
+            skipped += len(written) - len(ok)
+            nbytes += sum(len(b) for _, _, b in ok)
+            done += len(rows)
+            if progress is not None:
+                progress(done, total)
+    with factory() as session:
+        remaining = sum(repo.count_in_row_samples(session, m) for m, _ in models)
+        session.rollback()
+    report = MigrateReport(total, moved, nbytes, skipped, remaining, False)
+    log.info("in-row samples moved to files: %s", report.to_dict())
+    return report

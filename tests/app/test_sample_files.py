@@ -313,3 +313,92 @@ class TestMemoryURL:
         report = collector.collect_orphans(app.state.sessionmaker, settings, grace_s=0)
         assert (report.named, report.deleted) == (1, 1)
         assert _keys(store) == {row.samples_uri}
+
+
+def _in_row_uploads(client, auth, app, settings, n: int) -> list[int]:
+    app.state.settings = settings.model_copy(update={"samples_storage": "database"})
+    ids = []
+    for i in range(n):
+        r = _up(client, auth, profile_csv(20, 12.0 + i, seed=30 + i), mileage_km=12000.0 + 500 * i)
+        assert r.status_code == 201, r.text
+        ids.append(r.json()["id"])
+    r = _up(client, auth, recording_csv(seed=5), url=REC_URL)
+    assert r.status_code == 201, r.text
+    app.state.settings = settings
+    return ids
+
+
+def test_migration_moves_every_in_row_sample_to_its_file(client, auth, app, settings):
+    """Rows uploaded with samples in the database (issue 17, item 5: the upgrade of an
+    existing fleet): after the migration every row names its file, holds no samples, and
+    reads the same arrays and figures as before; a second run has nothing to do."""
+    ids = _in_row_uploads(client, auth, app, settings, 3)
+    before = {i: _row(app, Profile, i).samples for i in ids}
+    fig0 = client.get(f"{URL}/{ids[0]}/figures/order-spectrum", headers=auth("reader")).json()
+    seen = []
+    report = collector.migrate_to_files(app.state.sessionmaker, settings, batch=2,
+                                        progress=lambda n, t: seen.append((n, t)))  # fmt: skip
+    assert (report.rows, report.moved, report.skipped, report.remaining) == (4, 4, 0, 0)
+    assert seen[-1] == (4, 4) and len(seen) == 3  # profiles in 2 batches, the recording in 1
+    store = _store(app)
+    for i in ids:
+        row = _row(app, Profile, i)
+        assert row.samples is None and row.samples_uri == sample_key("profile", row.content_hash)
+        assert store.get(row.samples_uri) == before[i]
+    with app.state.sessionmaker() as s:
+        rec = s.scalars(select(AxleboxRecording)).one()
+        assert rec.samples is None and store.exists(rec.samples_uri)
+    fig1 = client.get(f"{URL}/{ids[0]}/figures/order-spectrum", headers=auth("reader")).json()
+    assert fig1 == fig0
+    again = collector.migrate_to_files(app.state.sessionmaker, settings)
+    assert (again.rows, again.moved) == (0, 0)
+    assert collector.collect_orphans(app.state.sessionmaker, settings, grace_s=0).deleted == 0
+
+
+def test_a_migration_that_dies_leaves_no_row_without_samples(client, auth, app, settings,
+                                                             monkeypatch):  # fmt: skip
+    """The store fails on the third file: the first batch (two rows) has moved, the rest is
+    still in the row; nothing is lost, and a second run finishes the job."""
+    ids = _in_row_uploads(client, auth, app, settings, 3)
+    real_put = SampleStore.put
+    calls = []
+
+    def failing(self, key, blob):
+        calls.append(key)
+        if len(calls) == 3:
+            raise OSError(28, "No space left on device")
+        return real_put(self, key, blob)
+
+    monkeypatch.setattr(SampleStore, "put", failing)
+    with pytest.raises(OSError, match="No space"):
+        collector.migrate_to_files(app.state.sessionmaker, settings, batch=2)
+    monkeypatch.setattr(SampleStore, "put", real_put)
+    store = _store(app)
+    states = []
+    for i in ids:
+        row = _row(app, Profile, i)
+        states.append(row.samples_uri is not None)
+        assert (row.samples is not None) != (row.samples_uri is not None)  # exactly one place
+        if row.samples_uri:
+            assert store.exists(row.samples_uri)
+    assert states == [True, True, False]
+    report = collector.migrate_to_files(app.state.sessionmaker, settings)
+    assert (report.rows, report.moved, report.remaining) == (2, 2, 0)  # the profile + recording
+
+
+def test_a_row_changed_during_the_migration_is_left_alone(client, auth, app, settings,
+                                                          monkeypatch):  # fmt: skip
+    """Compare-and-set: a row another run moved between this run's read and its update is
+    not written again (counted as skipped)."""
+    ids = _in_row_uploads(client, auth, app, settings, 1)
+    real_put = SampleStore.put
+
+    def racing(self, key, blob):  # another migration takes the rows while this one writes
+        monkeypatch.setattr(SampleStore, "put", real_put)
+        collector.migrate_to_files(app.state.sessionmaker, settings)
+        return real_put(self, key, blob)
+
+    monkeypatch.setattr(SampleStore, "put", racing)
+    report = collector.migrate_to_files(app.state.sessionmaker, settings)
+    assert (report.rows, report.moved, report.skipped, report.remaining) == (2, 0, 1, 0)
+    assert _row(app, Profile, ids[0]).samples_uri is not None

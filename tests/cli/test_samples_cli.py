@@ -56,3 +56,48 @@ def test_collect_refuses_a_negative_grace(tmp_path):
                                  str(tmp_path)])  # fmt: skip
     assert r.exit_code == 2
     assert "--grace-s" in r.output
+
+
+def _db_with_in_row_samples(tmp_path, n: int):
+    """A SQLite database with *n* profiles uploaded with ``samples_storage = "database"``."""
+    url = f"sqlite:///{tmp_path / 'wheelpoly.db'}"
+    upgrade(url)
+    settings = Settings(data_dir=tmp_path, database_url=url, forecast_on_upload=False,
+                        samples_storage="database")  # fmt: skip
+    engine = make_engine(url)
+    blobs = {}
+    with make_sessionmaker(engine)() as s:
+        for i in range(n):
+            meta = UploadMeta("CR400-0101", 1, 1, "L",
+                              datetime(2026, 11, 2 + i, 8, tzinfo=UTC), 1e3 + 1e3 * i)  # fmt: skip
+            rec = ingest_profile(s, settings, data=profile_csv(20, 10.0 + i, seed=i), meta=meta)
+            blobs[rec.record.content_hash] = rec.record.samples
+    engine.dispose()
+    return url, blobs
+
+
+def test_migrate_moves_in_row_samples_to_files_and_is_resumable(tmp_path):
+    url, blobs = _db_with_in_row_samples(tmp_path, 3)
+    args = ["--database-url", url, "--data-dir", str(tmp_path)]
+    r = CliRunner().invoke(cli, ["samples", "migrate", "--dry-run", *args])
+    assert r.exit_code == 0, r.output
+    dry = json.loads(r.stdout.strip().splitlines()[-1])
+    assert (dry["rows"], dry["moved"], dry["remaining"], dry["dry_run"]) == (3, 0, 3, True)
+    assert dry["bytes_moved"] == sum(len(b) for b in blobs.values())  # would move
+    store = store_for(Settings(data_dir=tmp_path, database_url=url))
+    assert list(store.files()) == []  # the dry run wrote nothing
+    r = CliRunner().invoke(cli, ["samples", "migrate", "--batch", "2", *args])
+    assert r.exit_code == 0, r.output
+    report = json.loads(r.stdout.strip().splitlines()[-1])
+    assert (report["rows"], report["moved"], report["skipped"], report["remaining"]) == (3, 3, 0, 0)
+    for h, blob in blobs.items():  # each file holds exactly the bytes the row held
+        assert store.get(sample_key("profile", h)) == blob
+    r = CliRunner().invoke(cli, ["samples", "migrate", *args])  # again: nothing left to move
+    assert json.loads(r.stdout.strip().splitlines()[-1])["moved"] == 0
+
+
+def test_migrate_refuses_a_bad_batch(tmp_path):
+    r = CliRunner().invoke(cli, ["samples", "migrate", "--batch", "0", "--data-dir",
+                                 str(tmp_path)])  # fmt: skip
+    assert r.exit_code == 2
+    assert "--batch" in r.output

@@ -7,13 +7,20 @@ from __future__ import annotations
 from collections.abc import Iterable
 
 import numpy as np
-from sqlalchemy import select
+from sqlalchemy import func, select, update
 from sqlalchemy.orm import Session
 
 from app.db import samples as sample_codec
 from app.db.models import AxleboxRecording, Profile
 
-__all__ = ["named_sample_keys", "stored_arrays", "stored_blob"]
+__all__ = [
+    "count_in_row_samples",
+    "in_row_samples",
+    "move_samples_to_file",
+    "named_sample_keys",
+    "stored_arrays",
+    "stored_blob",
+]
 
 #: how many keys one ``IN (...)`` query checks
 _CHUNK = 500
@@ -63,3 +70,40 @@ def named_sample_keys(session: Session, keys: Iterable[str]) -> set[str]:
             )
             out.update(uri for h, uri in rows if uri is not None and uri == keyed.get(h))
     return out
+
+
+def in_row_samples(session: Session, model, after_id: int, limit: int) -> list[tuple]:
+    """``(id, content_hash, samples)`` of up to *limit* rows of *model* (``Profile`` or
+    ``AxleboxRecording``) with id > *after_id* whose samples are still in the row, by id."""
+    rows = session.execute(
+        select(model.id, model.content_hash, model.samples)
+        .where(model.id > after_id, model.samples_uri.is_(None), model.samples.is_not(None))
+        .order_by(model.id)
+        .limit(limit)
+    )
+    return [tuple(r) for r in rows]
+
+
+def count_in_row_samples(session: Session, model) -> int:
+    """How many rows of *model* still hold their samples in the row."""
+    return int(
+        session.scalar(
+            select(func.count())
+            .select_from(model)
+            .where(model.samples_uri.is_(None), model.samples.is_not(None))
+        )
+        or 0
+    )
+
+
+def move_samples_to_file(session: Session, model, record_id: int, key: str) -> bool:
+    """Name the sample file *key* in row *record_id* and drop its in-row samples — only if the
+    row still holds them (compare-and-set: a concurrent migration or correction is not
+    overwritten). True when this call moved them."""
+    done = session.execute(
+        update(model)
+        .where(model.id == record_id, model.samples_uri.is_(None), model.samples.is_not(None))
+        .values(samples=None, samples_uri=key)
+        .execution_options(synchronize_session=False)
+    )
+    return done.rowcount == 1
