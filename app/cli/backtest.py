@@ -19,7 +19,14 @@ from typing import Annotated, Any
 import typer
 
 from app.cli._root import cli, fail, read_text_input
-from app.cli.forecast import _growth, limits_from_settings, read_history, settings_risk
+from app.cli.forecast import (
+    GrowthCsvOption,
+    HorizonKmOption,
+    _growth,
+    limits_from_settings,
+    read_history,
+    settings_risk,
+)
 
 #: Date of the re-profiling of the synthetic wheels (their profiles' dates follow the mileage).
 SYNTHETIC_REPROFILED_AT = datetime(2026, 1, 5, 6, 0, tzinfo=UTC)
@@ -210,16 +217,8 @@ def backtest_cmd(
     speed_kmh: Annotated[
         float | None, typer.Option("--speed-kmh", help="Operating speed [km/h] (demo: 300).")
     ] = None,
-    growth_csv: Annotated[
-        Path | None,
-        typer.Option(
-            "--growth-csv",
-            help="Growth rates order,growth_db_per_1000km instead of the screening model.",
-        ),
-    ] = None,
-    horizon_km: Annotated[
-        float, typer.Option("--horizon-km", help="Distance forecast [km].")
-    ] = 200_000.0,
+    growth_csv: GrowthCsvOption = None,
+    horizon_km: HorizonKmOption = 200_000.0,
     wheels: Annotated[
         bool,
         typer.Option(

@@ -17,6 +17,16 @@ import typer
 
 from app.cli._root import cli, fail, read_input, read_text_input
 
+#: ``--growth-csv`` and ``--horizon-km`` (``forecast`` and ``backtest``)
+GrowthCsvOption = Annotated[
+    Path | None,
+    typer.Option(
+        "--growth-csv",
+        help="Growth rates order,growth_db_per_1000km instead of the screening model.",
+    ),
+]
+HorizonKmOption = Annotated[float, typer.Option("--horizon-km", help="Distance forecast [km].")]
+
 MAX_ORDER = 40
 HISTORY_COLUMNS = ("path", "mileage_km", "measured_at")
 
@@ -317,22 +327,14 @@ def forecast_cmd(
         float | None, typer.Option("--km-per-day", help="Daily distance [km] (for dates).")
     ] = None,
     mode: Annotated[str, typer.Option("--mode", help="screening or full.")] = "screening",
-    horizon_km: Annotated[
-        float, typer.Option("--horizon-km", help="Distance forecast [km].")
-    ] = 200_000.0,
+    horizon_km: HorizonKmOption = 200_000.0,
     measured_at: Annotated[
         str | None, typer.Option("--measured-at", help="Date of --profile (ISO).")
     ] = None,
     mileage_km: Annotated[
         float, typer.Option("--mileage-km", help="Mileage of --profile since re-profiling.")
     ] = 0.0,
-    growth_csv: Annotated[
-        Path | None,
-        typer.Option(
-            "--growth-csv",
-            help="Growth rates order,growth_db_per_1000km instead of the screening model.",
-        ),
-    ] = None,
+    growth_csv: GrowthCsvOption = None,
     wheel: Annotated[
         str, typer.Option("--wheel", help="Position in the car for --mode full: 1L … 4R.")
     ] = "1L",

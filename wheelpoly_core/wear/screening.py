@@ -953,6 +953,12 @@ def growth_matrix(
     filt = np.broadcast_to(filt[None, :], f.shape).ravel()[:, None, None]
     load = lin.d_wear_d_load * t * filt
     creep = (lin.d_wear_d_creepage_x * xi_x + d_y[None, :, None] * xi_y) * filt
+    return _growth_matrix(n, speeds, f, r, load, creep, t, rail_x)
+
+
+def _growth_matrix(n, speeds, f, r, load, creep, transfer, rail_x) -> GrowthMatrix:
+    """The :class:`GrowthMatrix` of the flat (speed × order, 8, 8) arrays, shaped
+    (*f.shape, 8, 8) as the frequencies (speeds × orders)."""
     shape = (*f.shape, 8, 8)
     return GrowthMatrix(
         orders=n,
@@ -960,7 +966,7 @@ def growth_matrix(
         frequencies_hz=f,
         load=load.reshape(shape),
         creepage=creep.reshape(shape),
-        transfer=t.reshape(shape),
+        transfer=transfer.reshape(shape),
         radius_m=r,
         rail_creepage_x=rail_x.reshape(shape),
     )
@@ -1052,17 +1058,7 @@ def _lateral_growth_matrix(model, n, speeds, f, v, r, t, rate, patch_filter) -> 
                       + dw[None, :, 3:4] * res["spin"]) * filt  # fmt: skip
         p_mean += w * res["p"]
         rail_x_mean += w * rail_x
-    shape = (*f.shape, 8, 8)
-    return GrowthMatrix(
-        orders=n,
-        speeds_kmh=speeds,
-        frequencies_hz=f,
-        load=load.reshape(shape),
-        creepage=creep.reshape(shape),
-        transfer=p_mean.reshape(shape),
-        radius_m=r,
-        rail_creepage_x=rail_x_mean.reshape(shape),
-    )
+    return _growth_matrix(n, speeds, f, r, load, creep, p_mean, rail_x_mean)
 
 
 def _group(pattern: str, wheel: int) -> list[int]:
