@@ -186,9 +186,11 @@ def auth(keys):
 
 
 @pytest.fixture
-def server(app, keys):
+def server(request, app, keys):
     """The test's app served by a real uvicorn on a free local port (its base URL), for
-    requests that must arrive at the same time on their own connections."""
+    requests that must arrive at the same time on their own connections. When the test also
+    uses ``client`` (whose TestClient has run the app's lifespan), uvicorn does not run it
+    a second time."""
     import socket
     import threading
     import time
@@ -198,7 +200,9 @@ def server(app, keys):
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    srv = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
+    lifespan = "off" if "client" in request.fixturenames else "auto"
+    srv = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning",
+                                        lifespan=lifespan))  # fmt: skip
     t = threading.Thread(target=srv.run, daemon=True)
     t.start()
     deadline = time.monotonic() + 20

@@ -1,38 +1,14 @@
 """``wheelpoly forecasts create/show`` against a real uvicorn on 127.0.0.1 (the test's app in a
-thread): the job's JSON equals the API's, the progress bar goes to stderr, errors are one
-line naming the cause."""
+thread, the shared ``server`` fixture): the job's JSON equals the API's, the progress bar goes
+to stderr, errors are one line naming the cause."""
 
 from __future__ import annotations
 
 import json
-import socket
-import threading
-import time
 
-import pytest
 from typer.testing import CliRunner
 
 from tests.app.fleet_helpers import load_fleet
-
-
-@pytest.fixture
-def server(app, client):
-    import uvicorn
-
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        port = sock.getsockname()[1]
-    srv = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning",
-                                        lifespan="off"))  # fmt: skip
-    t = threading.Thread(target=srv.run, daemon=True)
-    t.start()
-    deadline = time.monotonic() + 20
-    while not srv.started:
-        assert time.monotonic() < deadline, "uvicorn did not start"
-        time.sleep(0.05)
-    yield f"http://127.0.0.1:{port}"
-    srv.should_exit = True
-    t.join(timeout=10)
 
 
 def _cli():
