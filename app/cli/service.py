@@ -302,15 +302,27 @@ def samples_migrate(
         fail(f"--batch {batch}: give 1 to 10 000")
     settings = _settings(data_dir, database_url)
     columns = ("{task.description}", BarColumn(), MofNCompleteColumn(), TimeRemainingColumn())
+    url = settings.effective_database_url
     with Progress(*columns, transient=True, disable=not sys.stderr.isatty()) as bar:
         task = bar.add_task("samples to files", total=None)
         try:
-            engine = make_engine(settings.effective_database_url)
+            from sqlalchemy import inspect
+
+            engine = make_engine(url)
+            if not inspect(engine).has_table("profile"):
+                fail(f"{_shown_url(url)} holds no wheelpoly tables: wrong --database-url, or "
+                     "run `wheelpoly db upgrade` first")  # fmt: skip
             report = migrate_to_files(
                 make_sessionmaker(engine), settings, batch=batch, dry_run=dry_run,
                 progress=lambda n, total: bar.update(task, completed=n, total=total),
             )  # fmt: skip
             engine.dispose()
+        except typer.Exit:
+            raise
+        except OSError as exc:
+            fail(f"the sample store {settings.effective_samples_url} (WHEELPOLY_SAMPLES_URL) "
+                 f"cannot take the files: {type(exc).__name__}: {exc}; nothing was lost (rows "
+                 "keep their samples until their file is written)".splitlines()[0])  # fmt: skip
         except Exception as exc:
             fail(f"migration failed: {type(exc).__name__}: {exc}".splitlines()[0])
     print(json.dumps(report.to_dict()))

@@ -101,3 +101,23 @@ def test_migrate_refuses_a_bad_batch(tmp_path):
                                  str(tmp_path)])  # fmt: skip
     assert r.exit_code == 2
     assert "--batch" in r.output
+
+
+def test_migrate_names_a_database_without_tables_and_a_store_that_cannot_write(tmp_path):
+    empty = f"sqlite:///{tmp_path / 'empty.db'}"
+    r = CliRunner().invoke(cli, ["samples", "migrate", "--database-url", empty, "--data-dir",
+                                 str(tmp_path)])  # fmt: skip
+    assert r.exit_code == 2 and "no wheelpoly tables" in r.stderr and "db upgrade" in r.stderr
+    url, _ = _db_with_in_row_samples(tmp_path, 1)
+    blocked = tmp_path / "not-a-directory"
+    blocked.write_text("a file where the sample root should be")
+    env = {"WHEELPOLY_SAMPLES_URL": str(blocked)}
+    r = CliRunner().invoke(cli, ["samples", "migrate", "--database-url", url, "--data-dir",
+                                 str(tmp_path)], env=env)  # fmt: skip
+    assert (
+        r.exit_code == 2 and "WHEELPOLY_SAMPLES_URL" in r.stderr and "nothing was lost" in r.stderr
+    )
+    assert len(r.stderr.strip().splitlines()) == 1
+    r = CliRunner().invoke(cli, ["samples", "migrate", "--dry-run", "--database-url", url,
+                                 "--data-dir", str(tmp_path)])  # fmt: skip
+    assert json.loads(r.stdout.strip().splitlines()[-1])["remaining"] == 1  # still in its row
