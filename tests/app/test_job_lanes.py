@@ -180,7 +180,8 @@ def test_dask_small_lane_tasks_carry_a_higher_priority(app, settings):
 
 def test_dask_runs_the_small_lane_first(settings):
     """On a real (in-process, one-thread) cluster, with the worker busy, a small-lane task
-    submitted after five large-lane tasks runs before those still in the scheduler's queue.
+    submitted after five large-lane tasks runs before those still in the scheduler's queue
+    (the order among the ones already on the worker is the worker's: not asserted).
     (The priority orders the scheduler's queue: a task already sent to a worker is not
     overtaken. Which ones are sent early is Dask's queuing heuristic — the first tasks of a
     group, until it counts as "root-ish" (more tasks than 2 × threads); seen here: two.)"""
@@ -211,8 +212,14 @@ def test_dask_runs_the_small_lane_first(settings):
         _wait(lambda: client.processing() and any(client.processing().values()), "the blocker")
         late = [ex.submit(mark, f"large{i}") for i in range(5)]
         small = PriorityView(ex, SMALL_JOB_PRIORITY).submit(mark, "small")
+        keys = [f.key for f in (*late, small)]
+
+        def known(dask_scheduler, keys=keys):
+            return all(k in dask_scheduler.tasks for k in keys)
+
+        _wait(lambda: client.run_on_scheduler(known), "the scheduler to hold every task")
         gate.set()
         distributed.wait([first, *late, small], timeout=WAIT_S)
         got = [order.get(timeout=WAIT_S) for _ in range(6)]
-        assert got.index("small") <= 2, got  # before large2–large4 (FIFO: after them)
-        assert [g for g in got if g != "small"] == [f"large{i}" for i in range(5)]  # FIFO
+        assert got.index("small") <= 2, got  # before three of the five (FIFO: after all)
+        assert sorted(g for g in got if g != "small") == [f"large{i}" for i in range(5)]
