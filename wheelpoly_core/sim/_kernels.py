@@ -577,91 +577,230 @@ def _pads_general(X, V, A, K, zp, php, pseg, kp, cp, ns, slab0, u_buf):
 
 
 @nb.njit(**_JIT)
-def _pads_folded(X, V, A, K, fdiag, fold_j, fold_sign, bt, gss, kp, cp, ns, slab0, f_buf):
+def _half_dst_rows(t, u, z, y, hr):
+    """y = t·u and hr += tᵀ·z for one parity block of the half DST (rows in blocks of 8:
+    u and hr are loaded once per block)."""
+    h = t.shape[0]
+    m = t.shape[1]
+    n_full = h - h % 8
+    for s0 in range(0, n_full, 8):
+        r0 = t[s0]
+        r1 = t[s0 + 1]
+        r2 = t[s0 + 2]
+        r3 = t[s0 + 3]
+        r4 = t[s0 + 4]
+        r5 = t[s0 + 5]
+        r6 = t[s0 + 6]
+        r7 = t[s0 + 7]
+        p0 = z[s0]
+        p1 = z[s0 + 1]
+        p2 = z[s0 + 2]
+        p3 = z[s0 + 3]
+        p4 = z[s0 + 4]
+        p5 = z[s0 + 5]
+        p6 = z[s0 + 6]
+        p7 = z[s0 + 7]
+        g0 = 0.0
+        g1 = 0.0
+        g2 = 0.0
+        g3 = 0.0
+        g4 = 0.0
+        g5 = 0.0
+        g6 = 0.0
+        g7 = 0.0
+        for q in range(m):
+            x = u[q]
+            g0 += r0[q] * x
+            g1 += r1[q] * x
+            g2 += r2[q] * x
+            g3 += r3[q] * x
+            g4 += r4[q] * x
+            g5 += r5[q] * x
+            g6 += r6[q] * x
+            g7 += r7[q] * x
+            hr[q] += (
+                r0[q] * p0 + r1[q] * p1 + r2[q] * p2 + r3[q] * p3
+                + r4[q] * p4 + r5[q] * p5 + r6[q] * p6 + r7[q] * p7
+            )  # fmt: skip
+        y[s0] = g0
+        y[s0 + 1] = g1
+        y[s0 + 2] = g2
+        y[s0 + 3] = g3
+        y[s0 + 4] = g4
+        y[s0 + 5] = g5
+        y[s0 + 6] = g6
+        y[s0 + 7] = g7
+    for s in range(n_full, h):
+        r = t[s]
+        p = z[s]
+        g = 0.0
+        for q in range(m):
+            g += r[q] * u[q]
+            hr[q] += r[q] * p
+        y[s] = g
+
+
+@nb.njit(**_JIT)
+def _pads_folded(X, V, A, K, fdiag, fold_j, fold_sign, t_odd, t_even, php, pseg, kp, cp, n_seg,
+                 ns, slab0, f_buf):  # fmt: skip
     """Pad forces on an aligned pad grid (rail length N·d, pads at half bays).
 
     Z_k(x_s) = σ_k T_{s j_k} with T_{sj} = c sin(jπ(s + ½)/N), j = 1 … M = min(K, N), so with
     u_k = k_pad q_k + c_pad q̇_k, the fold U_j = Σ_{k: j_k = j} σ_k u_k, the slab coordinates'
-    e_i = k_pad η_i + c_pad η̇_i and Φ (N_pads × n_slab) the slab shapes at the pads:
+    e_i = k_pad η_i + c_pad η̇_i, Φ (N_pads × n_slab) the slab shapes at the pads (``php``:
+    pad s's ns shapes of its segment ``pseg[s]``) and z = Φ e (per pad):
 
-        F_s = (T U)_s − (Φ e)_s                          pad force, per rail
-        Σ_s F_s Z_k(x_s) = σ_k [D_j U_j − (B e)_j]       rail modal load, j = j_k
-        Σ_s (F⁰_s + F¹_s) Φ_si = (Bᵀ(U⁰ + U¹))_i − 2 (ΦᵀΦ e)_i   slab modal load
+        F_s = (T U)_s − z_s                              pad force, per rail
+        Σ_s F_s Z_k(x_s) = σ_k [D_j U_j − (Tᵀ z)_j]      rail modal load, j = j_k
+        Σ_s (F⁰_s + F¹_s) Φ_si = (Φᵀ (T(U⁰ + U¹) − 2 z))_i   slab modal load
 
     with TᵀT = D = diag(``fdiag``) exactly (discrete orthogonality of the DST-II: c² N/2, and
-    c² N for j = N), B = TᵀΦ (``bt`` = Bᵀ, n_slab × M) and ΦᵀΦ block-diagonal per slab
-    segment (``gss``, row i: its ns entries within the segment).  The rail-on-pad stiffness
-    is diagonal in the harmonics; only the slab coupling costs 2·n_slab·M multiply-adds per
-    step instead of 4·N·K.
+    c² N for j = N).  T is applied by its mirror symmetry T_{N−1−s, j} = (−1)^{j+1} T_{sj}:
+    only the rows s < ⌈N/2⌉ are stored, split by the parity of j (``t_odd``: j = 1, 3, …;
+    ``t_even``: j = 2, 4, …), so that with z^± = z_s ± z_{N−1−s} (z_s alone on the middle
+    row of an odd N) and E, O the odd and even parts of T U:
+
+        (T U)_s = E_s + O_s,   (T U)_{N−1−s} = E_s − O_s,
+        (Tᵀ z)_j = Σ_{s < ⌈N/2⌉} T_{sj} z^{+ (j odd) / − (j even)}_s
+
+    — N·M multiply-adds per step for both products (one pass over the half matrix) instead
+    of the 2·n_slab·M of the dense B = TᵀΦ, and the slab's ΦᵀΦ e folded into Φᵀ(… − 2z).
+    Equal to the dense formulation to round-off (re-ordered sums; tested).
     """
     m = fdiag.shape[0]
-    n_slab = bt.shape[0]
+    n_pad = php.shape[0]
+    h = t_odd.shape[0]
+    mo = t_odd.shape[1]
     o1 = 2 * K
     uf0 = f_buf[0]
     uf1 = f_buf[1]
     hf = f_buf[2]
+    u0 = f_buf[14]
+    u1 = f_buf[15]
+    xq0 = X[:K]
+    vq0 = V[:K]
+    xq1 = X[o1 : o1 + K]
+    vq1 = V[o1 : o1 + K]
+    for k in range(K):
+        u0[k] = kp * xq0[k] + cp * vq0[k]
+        u1[k] = kp * xq1[k] + cp * vq1[k]
     for j in range(m):
         uf0[j] = 0.0
         uf1[j] = 0.0
-        hf[j] = 0.0
     for k in range(K):
         jk = fold_j[k]
         sg = fold_sign[k]
-        uf0[jk] += sg * (kp * X[k] + cp * V[k])
-        uf1[jk] += sg * (kp * X[o1 + k] + cp * V[o1 + k])
-    if n_slab > 0:
-        usum = f_buf[3]
-        e = f_buf[4]
-        for j in range(m):
-            usum[j] = uf0[j] + uf1[j]
-        for i in range(n_slab):
-            e[i] = kp * X[slab0 + i] + cp * V[slab0 + i]
-        # rows of Bᵀ in blocks of 4 (usum and hf loaded once per block)
-        n_full = n_slab - n_slab % 4
-        for i0 in range(0, n_full, 4):
-            r0 = bt[i0]
-            r1 = bt[i0 + 1]
-            r2 = bt[i0 + 2]
-            r3 = bt[i0 + 3]
-            e0 = e[i0]
-            e1 = e[i0 + 1]
-            e2 = e[i0 + 2]
-            e3 = e[i0 + 3]
-            g0 = 0.0
-            g1 = 0.0
-            g2 = 0.0
-            g3 = 0.0
-            for j in range(m):
-                x = usum[j]
-                g0 += r0[j] * x
-                g1 += r1[j] * x
-                g2 += r2[j] * x
-                g3 += r3[j] * x
-                hf[j] += r0[j] * e0 + r1[j] * e1 + r2[j] * e2 + r3[j] * e3
-            A[slab0 + i0] += g0
-            A[slab0 + i0 + 1] += g1
-            A[slab0 + i0 + 2] += g2
-            A[slab0 + i0 + 3] += g3
-        for i in range(n_full, n_slab):
-            r = bt[i]
-            ei = e[i]
-            g = 0.0
-            for j in range(m):
-                g += r[j] * usum[j]
-                hf[j] += r[j] * ei
-            A[slab0 + i] += g
-        # − 2 ΦᵀΦ e, block-diagonal per segment
-        for i in range(n_slab):
-            o = (i // ns) * ns
+        uf0[jk] += sg * u0[k]
+        uf1[jk] += sg * u1[k]
+    if ns > 0:
+        u_odd = f_buf[3]
+        u_even = f_buf[4]
+        z = f_buf[5]
+        zpl = f_buf[6]
+        zmi = f_buf[7]
+        y_odd = f_buf[8]
+        y_even = f_buf[9]
+        h_odd = f_buf[10]
+        h_even = f_buf[11]
+        e = f_buf[12]
+        gs = f_buf[13]
+        n_sl = n_seg * ns
+        for q in range(mo):
+            u_odd[q] = uf0[2 * q] + uf1[2 * q]
+            h_odd[q] = 0.0
+        for q in range(m - mo):
+            u_even[q] = uf0[2 * q + 1] + uf1[2 * q + 1]
+            h_even[q] = 0.0
+        xs = X[slab0 : slab0 + n_sl]
+        vs = V[slab0 : slab0 + n_sl]
+        for i in range(n_sl):
+            e[i] = kp * xs[i] + cp * vs[i]
+            gs[i] = 0.0
+        for s in range(n_pad):  # z = Φ e
+            o = pseg[s] * ns
+            es = e[o : o + ns]
+            r = php[s]
             acc = 0.0
             for n in range(ns):
-                acc += gss[i, n] * e[o + n]
-            A[slab0 + i] -= 2.0 * acc
+                acc += r[n] * es[n]
+            z[s] = acc
+        for s in range(h):
+            sm = n_pad - 1 - s
+            if sm != s:
+                zpl[s] = z[s] + z[sm]
+                zmi[s] = z[s] - z[sm]
+            else:
+                zpl[s] = z[s]
+                zmi[s] = z[s]
+        _half_dst_rows(t_odd, u_odd, zpl, y_odd, h_odd)
+        _half_dst_rows(t_even, u_even, zmi, y_even, h_even)
+        # slab modal loads Φᵀ (T U − 2 z), pad by pad (a pad and its mirror)
+        for s in range(h):
+            sm = n_pad - 1 - s
+            f = y_odd[s] + y_even[s] - 2.0 * z[s]
+            o = pseg[s] * ns
+            g = gs[o : o + ns]
+            r = php[s]
+            for n in range(ns):
+                g[n] += r[n] * f
+            if sm != s:
+                f = y_odd[s] - y_even[s] - 2.0 * z[sm]
+                o = pseg[sm] * ns
+                g = gs[o : o + ns]
+                r = php[sm]
+                for n in range(ns):
+                    g[n] += r[n] * f
+        a_s = A[slab0 : slab0 + n_sl]
+        for i in range(n_sl):
+            a_s[i] += gs[i]
+        for q in range(mo):
+            hf[2 * q] = h_odd[q]
+        for q in range(m - mo):
+            hf[2 * q + 1] = h_even[q]
+    else:
+        for j in range(m):
+            hf[j] = 0.0
+    aq0 = A[:K]
+    aq1 = A[o1 : o1 + K]
     for k in range(K):
         jk = fold_j[k]
         sg = fold_sign[k]
-        A[k] -= sg * (fdiag[jk] * uf0[jk] - hf[jk])
-        A[o1 + k] -= sg * (fdiag[jk] * uf1[jk] - hf[jk])
+        aq0[k] -= sg * (fdiag[jk] * uf0[jk] - hf[jk])
+        aq1[k] -= sg * (fdiag[jk] * uf1[jk] - hf[jk])
+
+
+@nb.njit(**_JIT)
+def _vehicle_forces(kc, xv, fg, out):
+    """out[:nv] = fg − kc·xv with the dense [K C] (nv × 2nv) of the vehicle, rows four at a
+    time (xv loaded once per block; the vehicle's 57 DOFs make dense rows cheaper than a
+    sparse gather)."""
+    nv = kc.shape[0]
+    m = kc.shape[1]
+    n_full = nv - nv % 4
+    for i in range(0, n_full, 4):
+        r0 = kc[i]
+        r1 = kc[i + 1]
+        r2 = kc[i + 2]
+        r3 = kc[i + 3]
+        a0 = 0.0
+        a1 = 0.0
+        a2 = 0.0
+        a3 = 0.0
+        for j in range(m):
+            x = xv[j]
+            a0 += r0[j] * x
+            a1 += r1[j] * x
+            a2 += r2[j] * x
+            a3 += r3[j] * x
+        out[i] = fg[i] - a0
+        out[i + 1] = fg[i + 1] - a1
+        out[i + 2] = fg[i + 2] - a2
+        out[i + 3] = fg[i + 3] - a3
+    for i in range(n_full, nv):
+        acc = 0.0
+        for j in range(m):
+            acc += kc[i, j] * xv[j]
+        out[i] = fg[i] - acc
 
 
 @nb.njit(**_JIT)
@@ -684,12 +823,88 @@ def _rail_rotation(X, V, ow, K, theta):
 
 
 @nb.njit(**_JIT)
+def _rail_sums4(X, V, K, r, zw_buf, a1, x0, shift, out):
+    """For the four wheels j = r, r + 2, r + 4, r + 6 on rail r: out[0, j] = Σ_k Z_k(x_j) q̇_k
+    (``zw_buf``), out[1, j], out[2, j] = Σ_k cos(k a1 x_j) (w_k, ẇ_k) (as
+    :func:`_rail_rotation`, the four recurrences interleaved), x_j = x0[j] + shift."""
+    oq = 2 * K * r
+    ow = oq + K
+    vq = V[oq : oq + K]
+    xw = X[ow : ow + K]
+    vw = V[ow : ow + K]
+    c0 = 2.0 * math.cos(a1 * (x0[r] + shift))
+    c1 = 2.0 * math.cos(a1 * (x0[r + 2] + shift))
+    c2 = 2.0 * math.cos(a1 * (x0[r + 4] + shift))
+    c3 = 2.0 * math.cos(a1 * (x0[r + 6] + shift))
+    p0 = 1.0
+    p1 = 1.0
+    p2 = 1.0
+    p3 = 1.0
+    u0 = 0.5 * c0
+    u1 = 0.5 * c1
+    u2 = 0.5 * c2
+    u3 = 0.5 * c3
+    v0 = 0.0
+    v1 = 0.0
+    v2 = 0.0
+    v3 = 0.0
+    s0 = 0.0
+    s1 = 0.0
+    s2 = 0.0
+    s3 = 0.0
+    d0 = 0.0
+    d1 = 0.0
+    d2 = 0.0
+    d3 = 0.0
+    for k in range(K):
+        qd = vq[k]
+        w = xw[k]
+        wd = vw[k]
+        v0 += zw_buf[k, r] * qd
+        v1 += zw_buf[k, r + 2] * qd
+        v2 += zw_buf[k, r + 4] * qd
+        v3 += zw_buf[k, r + 6] * qd
+        s0 += u0 * w
+        s1 += u1 * w
+        s2 += u2 * w
+        s3 += u3 * w
+        d0 += u0 * wd
+        d1 += u1 * wd
+        d2 += u2 * wd
+        d3 += u3 * wd
+        n0 = c0 * u0 - p0
+        p0 = u0
+        u0 = n0
+        n1 = c1 * u1 - p1
+        p1 = u1
+        u1 = n1
+        n2 = c2 * u2 - p2
+        p2 = u2
+        u2 = n2
+        n3 = c3 * u3 - p3
+        p3 = u3
+        u3 = n3
+    out[0, r] = v0
+    out[0, r + 2] = v1
+    out[0, r + 4] = v2
+    out[0, r + 6] = v3
+    out[1, r] = s0
+    out[1, r + 2] = s1
+    out[1, r + 4] = s2
+    out[1, r + 6] = s3
+    out[2, r] = d0
+    out[2, r + 2] = d1
+    out[2, r + 4] = d2
+    out[2, r + 6] = d3
+
+
+@nb.njit(**_JIT)
 def accelerations(
     X, V, t, A, P, zr, zw_buf, rd, hd,
     K, kqq, kww, kqw, cq, shape_scale, a1,
     zp, php, pseg, kp, cp, n_seg, ns, slab_w2, slab_c,
-    n_fold, fdiag, fold_j, fold_sign, bt, gss,
-    nv, inv_mass, v_ptr, v_idx, kv, cv, fg, bc,
+    n_fold, fdiag, fold_j, fold_sign, t_odd, t_even,
+    nv, inv_mass, kc, fg, bc,
     c_h, wheel_x0, speed, radius, rough, theta0, irr, irr_dx,
     u_buf, f_buf, fv_buf,
     lat_on, li, lf, k_lat_arr, k_tor_arr, tab, xi_st, lat_irr, ug_y, ug_x, ug_xm, ug_step,
@@ -703,36 +918,52 @@ def accelerations(
     then holds the vertical forces on the wheels and ``lat_res`` the per-wheel results."""
     slab0 = 4 * K
     veh0 = slab0 + n_seg * ns
+    # (the loops run over views of the blocks of X, V, A: indices from 0 let the compiler
+    # vectorise them)
+    o1 = 2 * K
+    xq0 = X[:K]
+    xq1 = X[o1 : o1 + K]
+    aq0 = A[:K]
+    aq1 = A[o1 : o1 + K]
     # rail internal forces
     for r in range(2):
         oq = 2 * K * r
         ow = oq + K
+        xq = X[oq : oq + K]
+        xw = X[ow : ow + K]
+        vq = V[oq : oq + K]
+        aq = A[oq : oq + K]
+        aw = A[ow : ow + K]
         for k in range(K):
-            q = X[oq + k]
-            w = X[ow + k]
-            A[oq + k] = -kqq[k] * q + kqw[k] * w - cq[k] * V[oq + k]
-            A[ow + k] = -kww[k] * w + kqw[k] * q
+            q = xq[k]
+            w = xw[k]
+            aq[k] = -kqq[k] * q + kqw[k] * w - cq[k] * vq[k]
+            aw[k] = -kww[k] * w + kqw[k] * q
     # slab internal forces
+    xs = X[slab0:veh0]
+    vs = V[slab0:veh0]
+    a_s = A[slab0:veh0]
     for g in range(n_seg):
         for n in range(ns):
-            i = slab0 + g * ns + n
-            A[i] = -slab_w2[n] * X[i] - slab_c[n] * V[i]
+            i = g * ns + n
+            a_s[i] = -slab_w2[n] * xs[i] - slab_c[n] * vs[i]
     if n_fold > 0:
-        _pads_folded(X, V, A, K, fdiag, fold_j, fold_sign, bt, gss, kp, cp, ns, slab0, f_buf)
+        _pads_folded(X, V, A, K, fdiag, fold_j, fold_sign, t_odd, t_even, php, pseg, kp, cp,
+                     n_seg, ns, slab0, f_buf)  # fmt: skip
     else:
         _pads_general(X, V, A, K, zp, php, pseg, kp, cp, ns, slab0, u_buf)
-    # vehicle linear forces
+    # vehicle linear forces fg − [K C]·[x; v] (``fv_buf``: nv forces, then [x; v])
+    xv = fv_buf[nv:]
+    xveh = X[veh0 : veh0 + nv]
+    vveh = V[veh0 : veh0 + nv]
     for i in range(nv):
-        acc = fg[i]
-        for p in range(v_ptr[i], v_ptr[i + 1]):
-            j = veh0 + v_idx[p]
-            acc -= kv[p] * X[j] + cv[p] * V[j]
-        fv_buf[i] = acc
+        xv[i] = xveh[i]
+        xv[nv + i] = vveh[i]
+    _vehicle_forces(kc, xv, fg, fv_buf)
     # contact: rail shapes at the 8 wheels by 8 interleaved Chebyshev recurrences held in
     # registers (wheels 0, 2, 4, 6 on rail 0; 1, 3, 5, 7 on rail 1)
     n_r = rough.shape[1]
     n_h = irr.shape[1]
-    o1 = 2 * K
     th0 = a1 * (wheel_x0[0] + speed * t)
     c0 = 2.0 * math.cos(th0)
     s0 = math.sin(th0)
@@ -774,8 +1005,8 @@ def accelerations(
     p7 = 0.0
     za7 = 0.0
     for k in range(K):
-        q0 = X[k]
-        q1 = X[o1 + k]
+        q0 = xq0[k]
+        q1 = xq1[k]
         zk0 = shape_scale * s0
         zk1 = shape_scale * s1
         zk2 = shape_scale * s2
@@ -880,16 +1111,17 @@ def accelerations(
             fv_buf[i] -= bc[j, i] * p
     Fz = Pz if lat_on else P
     for k in range(K):
-        A[k] += (
+        aq0[k] += (
             Fz[0] * zw_buf[k, 0] + Fz[2] * zw_buf[k, 2] + Fz[4] * zw_buf[k, 4]
             + Fz[6] * zw_buf[k, 6]
         )  # fmt: skip
-        A[o1 + k] += (
+        aq1[k] += (
             Fz[1] * zw_buf[k, 1] + Fz[3] * zw_buf[k, 3] + Fz[5] * zw_buf[k, 5]
             + Fz[7] * zw_buf[k, 7]
         )  # fmt: skip
+    aveh = A[veh0 : veh0 + nv]
     for i in range(nv):
-        A[veh0 + i] = fv_buf[i] * inv_mass[i]
+        aveh[i] = fv_buf[i] * inv_mass[i]
 
 
 @nb.njit(**_JIT)
@@ -897,8 +1129,8 @@ def run(
     X, V, n_steps, dt, psi, phi, decim,
     K, kqq, kww, kqw, cq, shape_scale, a1,
     zp, php, pseg, kp, cp, n_seg, ns, slab_w2, slab_c,
-    n_fold, fdiag, fold_j, fold_sign, bt, gss,
-    nv, inv_mass, v_ptr, v_idx, kv, cv, fg, bc, bb, br,
+    n_fold, fdiag, fold_j, fold_sign, t_odd, t_even,
+    nv, inv_mass, kc, fg, bc, bb, br,
     c_h, wheel_x0, speed, radius, rough, theta0, irr, irr_dx, rot_scale,
     out_force, out_box, out_angle, out_rail, out_relvel, out_rot, out_rotrate, out_rough,
     out_irr, out_psi, out_psirate, p_max, p_min, loss_steps, loss_events,
@@ -928,8 +1160,8 @@ def run(
     hd = np.zeros(8)
     zw_buf = np.zeros((K, 8))
     u_buf = np.zeros((4, K))
-    f_buf = np.zeros((5, max(fdiag.shape[0], bt.shape[0], 1)))
-    fv_buf = np.zeros(nv)
+    f_buf = np.zeros((16, max(K, php.shape[0], n_seg * ns, 1)))
+    fv_buf = np.zeros(3 * nv)
     in_loss = np.zeros(8, dtype=np.bool_)
     dhist = np.zeros((3, 8))  # δ_{n−1}, δ_{n−2}, and a flag "history present"
     lat_res = np.zeros((N_RES, 8))
@@ -939,11 +1171,12 @@ def run(
     lat_buf = np.zeros((4, max(fdiag.shape[0], 1)))
     Pz = np.zeros(8)
     lat_g = np.zeros((8, 8))
+    o_buf = np.zeros((3, 8))
     accelerations(
         X, V, 0.0, A, P, zr, zw_buf, rd, hd, K, kqq, kww, kqw, cq, shape_scale, a1,
         zp, php, pseg, kp, cp, n_seg, ns, slab_w2, slab_c,
-        n_fold, fdiag, fold_j, fold_sign, bt, gss,
-        nv, inv_mass, v_ptr, v_idx, kv, cv, fg, bc,
+        n_fold, fdiag, fold_j, fold_sign, t_odd, t_even,
+        nv, inv_mass, kc, fg, bc,
         c_h, wheel_x0, speed, radius, rough, theta0, irr, irr_dx, u_buf, f_buf, fv_buf,
         lat_on, li, lf, k_lat_arr, k_tor_arr, tab, xi_st, lat_irr, ug_y, ug_x, ug_xm, ug_step,
         ug_shape, ug_area, dhist, vl_minv, vl_k, vl_c, lat_res, lat_fl, lat_px, lat_py, lat_buf,
@@ -988,21 +1221,20 @@ def run(
                     vw += bc[j, i] * V[veh0 + i]
                     rot += br[j, i] * X[veh0 + i]
                     rotd += br[j, i] * V[veh0 + i]
-                o = 2 * K * (j % 2)
-                vr = 0.0
-                for k in range(K):
-                    vr += zw_buf[k, j] * V[o + k]
-                out_relvel[i_out, j] = vw - vr
+                out_relvel[i_out, j] = vw
                 out_rot[i_out, j] = rot
                 out_rotrate[i_out, j] = rotd
                 out_rough[i_out, j] = rd[j]
                 out_irr[i_out, j] = hd[j]
+            # the rail's material velocity and cross-section rotation under the wheels: one
+            # pass per rail over its modes, its four wheels interleaved
+            for r in range(2):
+                _rail_sums4(X, V, K, r, zw_buf, a1, wheel_x0, speed * t, o_buf)
+            for j in range(8):
+                out_relvel[i_out, j] -= o_buf[0, j]
                 # (not named psi: that is the integration parameter ψ of Zhai's method)
-                rot_r, rot_rd = _rail_rotation(
-                    X, V, 2 * K * (j % 2) + K, K, a1 * (wheel_x0[j] + speed * t)
-                )
-                out_psi[i_out, j] = rot_scale * rot_r
-                out_psirate[i_out, j] = rot_scale * rot_rd
+                out_psi[i_out, j] = rot_scale * o_buf[1, j]
+                out_psirate[i_out, j] = rot_scale * o_buf[2, j]
                 if lat_on:
                     for q in range(lat_hist.shape[0]):
                         lat_hist[q, i_out, j] = lat_res[q, j]
@@ -1023,8 +1255,8 @@ def run(
             X, V, (step + 1) * dt, A, P, zr, zw_buf, rd, hd,
             K, kqq, kww, kqw, cq, shape_scale, a1,
             zp, php, pseg, kp, cp, n_seg, ns, slab_w2, slab_c,
-            n_fold, fdiag, fold_j, fold_sign, bt, gss,
-            nv, inv_mass, v_ptr, v_idx, kv, cv, fg, bc,
+            n_fold, fdiag, fold_j, fold_sign, t_odd, t_even,
+            nv, inv_mass, kc, fg, bc,
             c_h, wheel_x0, speed, radius, rough, theta0, irr, irr_dx, u_buf, f_buf, fv_buf,
             lat_on, li, lf, k_lat_arr, k_tor_arr, tab, xi_st, lat_irr, ug_y, ug_x, ug_xm,
             ug_step, ug_shape, ug_area, dhist, vl_minv, vl_k, vl_c, lat_res, lat_fl, lat_px,

@@ -153,7 +153,7 @@ class CoupledSystem:
             "inv_mass": 1.0 / ve.mass,
             "kv": np.ascontiguousarray(ve.K),
             "cv": np.ascontiguousarray(ve.C),
-            **_csr(ve.K, ve.C),
+            "kc": np.hstack([ve.K, ve.C]),  # dense [K C] of the vehicle
             "fg": ve.gravity_force,
             "bc": np.ascontiguousarray(ve.B_contact),
             "bb": np.ascontiguousarray(ve.B_box),
@@ -232,41 +232,31 @@ class CoupledSystem:
         """Arrays of the pad-harmonic fold (see ``_kernels._pads_folded``)."""
         k = self.n_rail_modes
         n = self.aligned_pads if fold else None
-        n_slab = self.n_segments * self.n_slab_modes
         if n is None:
             return {
                 "n_fold": 0,
                 "fdiag": np.zeros(0),
                 "fold_j": np.zeros(k, dtype=np.int64),
                 "fold_sign": np.zeros(k),
-                "bt": np.zeros((0, 0)),
-                "gss": np.zeros((0, 0)),
+                "t_odd": np.zeros((0, 0)),
+                "t_even": np.zeros((0, 0)),
             }
         j, sign = pad_harmonic_fold(k, n)
         m = min(k, n)  # harmonics that occur
         c = self.track.rail.shape_scale
-        theta = np.pi * (np.arange(n) + 0.5) / n
-        t = c * np.sin(np.outer(theta, np.arange(1, m + 1)))  # (N, M)
         fdiag = np.full(m, c * c * n / 2)
         if m == n:
             fdiag[-1] = c * c * n  # T_{s,N} = c (−1)^s
-        ns = self.n_slab_modes
-        phi = np.zeros((n, n_slab))  # slab shapes at the pads in global slab coordinates
-        for s in range(n):
-            o = self.track.pad_segment[s] * ns
-            phi[s, o : o + ns] = self.track.pad_slab_shapes[s]
-        gram = phi.T @ phi
-        gss = np.zeros((n_slab, ns))
-        for i in range(n_slab):
-            o = (i // ns) * ns
-            gss[i] = gram[i, o : o + ns]
+        # rows s < ⌈N/2⌉ of T_{sj} = c sin(jπ(s + ½)/N), odd and even j apart (the kernel
+        # applies the mirror T_{N−1−s, j} = (−1)^{j+1} T_{sj})
+        theta = np.pi * (np.arange((n + 1) // 2) + 0.5) / n
         return {
             "n_fold": n,
             "fdiag": fdiag,
             "fold_j": j,
             "fold_sign": sign,
-            "bt": phi.T @ t,
-            "gss": gss,
+            "t_odd": c * np.sin(np.outer(theta, np.arange(1, m + 1, 2))),
+            "t_even": c * np.sin(np.outer(theta, np.arange(2, m + 1, 2))),
         }
 
     # --- linear algebra shared by statics and the stability check -------------------------
@@ -308,20 +298,6 @@ class CoupledSystem:
             h = np.interp(x[j], xi, irr.height[j % 2], left=0.0, right=0.0)
             c[j] = r + h
         return f, c
-
-
-def _csr(k: np.ndarray, c: np.ndarray) -> dict:
-    """Compressed rows of the vehicle K and C over their common sparsity pattern."""
-    mask = (k != 0) | (c != 0)
-    rows, cols = np.nonzero(mask)
-    ptr = np.zeros(k.shape[0] + 1, dtype=np.int64)
-    np.add.at(ptr, rows + 1, 1)
-    return {
-        "v_ptr": np.cumsum(ptr),
-        "v_idx": cols.astype(np.int64),
-        "kv_val": np.ascontiguousarray(k[rows, cols]),
-        "cv_val": np.ascontiguousarray(c[rows, cols]),
-    }
 
 
 def start_position_bounds(
@@ -815,8 +791,8 @@ def run_compiled(
     order = [
         "K", "kqq", "kww", "kqw", "cq", "shape_scale", "a1",
         "zp", "php", "pseg", "kp", "cp", "n_seg", "ns", "slab_w2", "slab_c",
-        "n_fold", "fdiag", "fold_j", "fold_sign", "bt", "gss",
-        "nv", "inv_mass", "v_ptr", "v_idx", "kv_val", "cv_val", "fg", "bc", "bb", "br",
+        "n_fold", "fdiag", "fold_j", "fold_sign", "t_odd", "t_even",
+        "nv", "inv_mass", "kc", "fg", "bc", "bb", "br",
         "c_h", "wheel_x0", "speed", "radius", "rough", "theta0", "irr", "irr_dx", "rot_scale",
     ]  # fmt: skip
     lat_order = [
