@@ -5,13 +5,13 @@
    (:func:`wheelpoly_core.wear.run.run_wear`: creepages → FASTSIM → Archard on the 3600-point
    grids), same configuration, same process, interleaved repeats; the ratio is
    (run + wear) / run.  Target: wear adds ≤ 50 %.
-2. One 50-iteration loop of the car (550 km per iteration, 27 500 km): wall time and seconds
-   per iteration. Target ≤ 30 s on one core. The loop starts from a seeded random roughness
-   of +3 dB in every order 1-40 on all eight wheels and runs on the default (ISO 3095
-   shaped) rail irregularity where the engine provides it; it prints the dominant order of
-   each wheel at the end and the fit RM_dB(d) = α·β^d of the growth of each wheel's
-   dominant order over the loop (physics.md §6). Twice: with the default
-   operating condition (1 kN traction per wheel) and coasting (no traction).
+2. One 50-iteration loop of the car (550 km per iteration, 27 500 km): wall and CPU time
+   (time.process_time), each also per iteration. Target ≤ 30 s CPU on one core. The loop
+   starts from a seeded random roughness of +3 dB in every order 1-40 on all eight wheels and
+   runs on the default (ISO 3095 shaped) rail irregularity where the engine provides it; it
+   prints the dominant order of each wheel at the end and the fit RM_dB(d) = α·β^d of the
+   growth of each wheel's dominant order over the loop (physics.md §6). Twice: with the
+   default operating condition (1 kN traction per wheel) and coasting (no traction).
 
 With ``--car motor|trailer`` (issue 14): only the loop of that car type (its scenario) over its
 default duty cycle at 300 km/h (each iteration's distance split over the modes), beside the
@@ -117,8 +117,9 @@ def bench_loop(
     print(
         f"[{label}] {n_iterations}-iteration loop (rail irregularity {rail_name}, rail "
         f"{state.scenario.track.rail_length:g} m): wall {wall:.1f} s, "
-        f"CPU {cpu:.1f} s, {wall / n_iterations:.3f} s/iteration (target: 50 iterations <= "
-        f"30 s), {state.cumulative_distance_m / 1e3:.0f} km, "
+        f"CPU {cpu:.1f} s, {wall / n_iterations:.3f} s/iteration wall, "
+        f"{cpu / n_iterations:.3f} s/iteration CPU (target: 50 iterations <= 30 s CPU), "
+        f"{state.cumulative_distance_m / 1e3:.0f} km, "
         f"{len(state.adjustments)} step adjustment(s), rail wear {cfg.rail_wear} "
         f"(library {cfg.rail_library} per direction; load average "
         f"{os.getloadavg()[0]:.1f})"
