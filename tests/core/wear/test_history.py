@@ -29,9 +29,12 @@ def _series(m: int, seed: int = 1):
 
 
 @pytest.mark.parametrize(
-    ("grid", "wear_map", "m"), [(12, None, 120), (12, JENDEL_2002, 120), (30, None, 25)]
+    ("grid", "wear_map", "m"),
+    [(12, None, 120), (12, JENDEL_2002, 120), (30, None, 25), (16, None, 60)],
 )
 def test_kernel_equals_numpy_reference(grid, wear_map, m):
+    # (without the wear map the kernel runs its two-pass rows over strips padded to a
+    # multiple of 8: grids 12 and 30 padded, 16 not)
     theta, force, cx, cy, phi = _series(m)
     kw = {"speed": V, "a0": A0, "b0": B0, "p0_force": P0, "grid": grid, "mu": 0.3}
     res = wear_from_history(theta, force, cx, cy, phi, radius=R, wear_map=wear_map, **kw)
