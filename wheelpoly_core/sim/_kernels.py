@@ -1080,7 +1080,7 @@ def accelerations(
         z_r = zr[j]
         z_w = 0.0
         for i in range(nv):
-            z_w += bc[j, i] * X[veh0 + i]
+            z_w += bc[j, i] * xveh[i]
         # wheel radius deviation at the contact angle (periodic linear interpolation)
         ang = theta0[j] + speed * t / radius
         pos = ang / (2.0 * math.pi) * n_r
@@ -1189,6 +1189,9 @@ def run(
             dhist[2, j] = 1.0
     i_out = 0
     dt2 = dt * dt
+    xveh = X[veh0 : veh0 + nv]
+    vveh = V[veh0 : veh0 + nv]
+    aveh = A[veh0 : veh0 + nv]
     for step in range(n_steps + 1):
         # bookkeeping of the state at this step
         for j in range(8):
@@ -1212,15 +1215,15 @@ def run(
                 out_angle[i_out, j] = theta0[j] + speed * t / radius
                 acc = 0.0
                 for i in range(nv):
-                    acc += bb[j, i] * A[veh0 + i]
+                    acc += bb[j, i] * aveh[i]
                 out_box[i_out, j] = acc
                 vw = 0.0
                 rot = 0.0
                 rotd = 0.0
                 for i in range(nv):
-                    vw += bc[j, i] * V[veh0 + i]
-                    rot += br[j, i] * X[veh0 + i]
-                    rotd += br[j, i] * V[veh0 + i]
+                    vw += bc[j, i] * vveh[i]
+                    rot += br[j, i] * xveh[i]
+                    rotd += br[j, i] * vveh[i]
                 out_relvel[i_out, j] = vw
                 out_rot[i_out, j] = rot
                 out_rotrate[i_out, j] = rotd

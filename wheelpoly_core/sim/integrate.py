@@ -574,19 +574,30 @@ class _StaticSolver:
         return np.concatenate([xt, xv], axis=0)
 
 
+class _BlockDiagonal:
+    """``k @ u`` for k = diag(K_t, K_v) (the track's and the vehicle's stiffness)."""
+
+    def __init__(self, kt: np.ndarray, kv: np.ndarray):
+        self.kt, self.kv, self.nt = kt, kv, kt.shape[0]
+
+    def __matmul__(self, u: np.ndarray) -> np.ndarray:
+        return np.concatenate([self.kt @ u[: self.nt], self.kv @ u[self.nt :]])
+
+
 def _static_factor(system: CoupledSystem, g: np.ndarray):
     """(solver of A = K + Gᵀ k₀ G, A⁻¹Gᵀ, G A⁻¹Gᵀ, G, K, k₀) for the contact matrix *g*:
     :class:`_StaticSolver` when the track's K is positive definite, else a Cholesky
     factorisation of A."""
     import scipy.linalg
 
-    k = system.stiffness()
     d0 = (system.vehicle.static_wheel_loads / system.c_h) ** (2 / 3)
     k0 = 1.5 * system.c_h * np.sqrt(d0)
     kt = _track_factor(system.track)
     if kt is not None:
         solve = _StaticSolver(system, g, k0, kt).solve
+        k = _BlockDiagonal(system.track.K, system.vehicle.K)  # K u without the dense N × N
     else:
+        k = system.stiffness()
         fac = scipy.linalg.cho_factor(k + g.T @ (k0[:, None] * g))
 
         def solve(r):

@@ -106,7 +106,10 @@ def test_block_solver_is_the_dense_solve_of_the_statics_matrix(rigid_slab, monke
     system = build_system(scenario, speed_kmh=300.0, revolutions=1.0)
     g = system.contact_matrix(0.0)
     solve, w, _s, _g, k, k0 = integrate._static_factor(system, g)
-    a = k + g.T @ (k0[:, None] * g)
+    a = system.stiffness() + g.T @ (k0[:, None] * g)
+    u_test = np.random.default_rng(6).normal(size=system.size)  # the block K u of the factor
+    ku = system.stiffness() @ u_test
+    np.testing.assert_allclose(k @ u_test, ku, rtol=0, atol=1e-13 * np.abs(ku).max())
     rhs = np.random.default_rng(5).normal(size=(system.size, 3))
     ref = np.linalg.solve(a, rhs)
     assert np.max(np.abs(solve(rhs) - ref)) <= 1e-11 * np.max(np.abs(ref))
