@@ -629,10 +629,11 @@ def _static_solve(system: CoupledSystem, t: float, u0: np.ndarray | None, factor
         u = u0.copy()
     eye = np.eye(8)
     exact = g_j is g
+    res = None  # the residual at u: that of the accepted line-search point after step 1
     for _ in range(60 if exact else 40):
         d = g @ u + c
-        p = hertz_force(d, c_h)
-        res = k @ u - f + g.T @ p
+        if res is None:
+            res = k @ u - f + g.T @ hertz_force(d, c_h)
         kt = 1.5 * c_h * np.sqrt(np.maximum(d, 0.0))
         dd = kt - k0
         y = solve(-res)
@@ -645,7 +646,7 @@ def _static_solve(system: CoupledSystem, t: float, u0: np.ndarray | None, factor
             if np.linalg.norm(rn) <= norm0 or step < 1e-6:
                 break
             step *= 0.5
-        u = un
+        u, res = un, rn  # rn is k u − f + Gᵀ P(u) at the new u, the same expression
         if np.max(np.abs(step * du)) < 1e-15 + 1e-12 * np.max(np.abs(u)):
             break
     else:
