@@ -328,10 +328,10 @@ def _rail_family_gather(X, V, off, nk, r, zw_buf, g, row, kp, cp, n_fold, fold_j
     for k in range(nk):
         xk = X[off + k]
         vk = V[off + k]
-        z0 = zw_buf[k, r]
-        z1 = zw_buf[k, r + 2]
-        z2 = zw_buf[k, r + 4]
-        z3 = zw_buf[k, r + 6]
+        z0 = zw_buf[r, k]
+        z1 = zw_buf[r + 2, k]
+        z2 = zw_buf[r + 4, k]
+        z3 = zw_buf[r + 6, k]
         a0 += z0 * xk
         a1 += z1 * xk
         a2 += z2 * xk
@@ -366,15 +366,15 @@ def _rail_family_apply(X, V, A, off, nk, r, zw_buf, g, row, kmod, scale, kp, cp,
             jk = fold_j[k]
             A[off + k] = (
                 -scale * (kmod[k] * X[off + k] + fold_sign[k] * fdiag[jk] * buf[jk])
-                + f0 * zw_buf[k, r] + f1 * zw_buf[k, r + 2] + f2 * zw_buf[k, r + 4]
-                + f3 * zw_buf[k, r + 6]
+                + f0 * zw_buf[r, k] + f1 * zw_buf[r + 2, k] + f2 * zw_buf[r + 4, k]
+                + f3 * zw_buf[r + 6, k]
             )  # fmt: skip
     else:
         for k in range(nk):
             A[off + k] = (
                 -scale * kmod[k] * X[off + k]
-                + f0 * zw_buf[k, r] + f1 * zw_buf[k, r + 2] + f2 * zw_buf[k, r + 4]
-                + f3 * zw_buf[k, r + 6]
+                + f0 * zw_buf[r, k] + f1 * zw_buf[r + 2, k] + f2 * zw_buf[r + 4, k]
+                + f3 * zw_buf[r + 6, k]
             )  # fmt: skip
         n_pad = zp.shape[0]
         for s_ in range(n_pad):
@@ -860,10 +860,10 @@ def _rail_sums4(X, V, K, r, zw_buf, a1, x0, shift, out):
         qd = vq[k]
         w = xw[k]
         wd = vw[k]
-        v0 += zw_buf[k, r] * qd
-        v1 += zw_buf[k, r + 2] * qd
-        v2 += zw_buf[k, r + 4] * qd
-        v3 += zw_buf[k, r + 6] * qd
+        v0 += zw_buf[r, k] * qd
+        v1 += zw_buf[r + 2, k] * qd
+        v2 += zw_buf[r + 4, k] * qd
+        v3 += zw_buf[r + 6, k] * qd
         s0 += u0 * w
         s1 += u1 * w
         s2 += u2 * w
@@ -912,7 +912,7 @@ def accelerations(
     Pz, lat_br, lat_g,
 ):  # fmt: skip
     """A = f(X, V, t); also fills the contact forces P (8,), the rail deflections zr (8,),
-    the rail shapes at the wheels ``zw_buf`` (K, 8), the wheel radius deviation r(θ) ``rd``
+    the rail shapes at the wheels ``zw_buf`` (8, K), the wheel radius deviation r(θ) ``rd``
     (8,) and the rail irregularity h(x) ``hd`` (8,) at the contacts.  With ``lat_on`` the
     lateral model (``lateral_contact`` above) takes over the contact: Pz
     then holds the vertical forces on the wheels and ``lat_res`` the per-wheel results."""
@@ -1015,14 +1015,14 @@ def accelerations(
         zk5 = shape_scale * s5
         zk6 = shape_scale * s6
         zk7 = shape_scale * s7
-        zw_buf[k, 0] = zk0
-        zw_buf[k, 1] = zk1
-        zw_buf[k, 2] = zk2
-        zw_buf[k, 3] = zk3
-        zw_buf[k, 4] = zk4
-        zw_buf[k, 5] = zk5
-        zw_buf[k, 6] = zk6
-        zw_buf[k, 7] = zk7
+        zw_buf[0, k] = zk0
+        zw_buf[1, k] = zk1
+        zw_buf[2, k] = zk2
+        zw_buf[3, k] = zk3
+        zw_buf[4, k] = zk4
+        zw_buf[5, k] = zk5
+        zw_buf[6, k] = zk6
+        zw_buf[7, k] = zk7
         za0 += zk0 * q0
         za1 += zk1 * q1
         za2 += zk2 * q0
@@ -1112,12 +1112,12 @@ def accelerations(
     Fz = Pz if lat_on else P
     for k in range(K):
         aq0[k] += (
-            Fz[0] * zw_buf[k, 0] + Fz[2] * zw_buf[k, 2] + Fz[4] * zw_buf[k, 4]
-            + Fz[6] * zw_buf[k, 6]
+            Fz[0] * zw_buf[0, k] + Fz[2] * zw_buf[2, k] + Fz[4] * zw_buf[4, k]
+            + Fz[6] * zw_buf[6, k]
         )  # fmt: skip
         aq1[k] += (
-            Fz[1] * zw_buf[k, 1] + Fz[3] * zw_buf[k, 3] + Fz[5] * zw_buf[k, 5]
-            + Fz[7] * zw_buf[k, 7]
+            Fz[1] * zw_buf[1, k] + Fz[3] * zw_buf[3, k] + Fz[5] * zw_buf[5, k]
+            + Fz[7] * zw_buf[7, k]
         )  # fmt: skip
     aveh = A[veh0 : veh0 + nv]
     for i in range(nv):
@@ -1158,7 +1158,7 @@ def run(
     zr = np.zeros(8)
     rd = np.zeros(8)
     hd = np.zeros(8)
-    zw_buf = np.zeros((K, 8))
+    zw_buf = np.zeros((8, K))  # wheel-major: each wheel's K shapes contiguous
     u_buf = np.zeros((4, K))
     f_buf = np.zeros((16, max(K, php.shape[0], n_seg * ns, 1)))
     fv_buf = np.zeros(3 * nv)

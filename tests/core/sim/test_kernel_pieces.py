@@ -111,7 +111,7 @@ def test_interleaved_rail_sums_equal_one_recurrence_per_wheel():
     a1 = np.pi / 85.05
     x0 = np.array([0.01, 3.0, 20.0, 42.5, 60.0, 77.0, 84.9, 85.04])
     shift = 0.37
-    zw = rng.standard_normal((K, 8))
+    zw = rng.standard_normal((8, K))  # the kernel's wheel-major shapes
     out = np.zeros((3, 8))
     for r in range(2):
         _kernels._rail_sums4(X, V, K, r, zw, a1, x0, shift, out)
@@ -125,4 +125,4 @@ def test_interleaved_rail_sums_equal_one_recurrence_per_wheel():
         cos = np.cos(k * theta)
         np.testing.assert_allclose(out[1, j], cos @ X[o + K : o + 2 * K], atol=1e-11 * K)
         np.testing.assert_allclose(out[2, j], cos @ V[o + K : o + 2 * K], atol=1e-11 * K)
-        np.testing.assert_allclose(out[0, j], zw[:, j] @ V[o : o + K], atol=1e-12 * K)
+        np.testing.assert_allclose(out[0, j], zw[j] @ V[o : o + K], atol=1e-12 * K)
