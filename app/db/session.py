@@ -18,12 +18,16 @@ from sqlalchemy import Engine, create_engine, event
 from sqlalchemy.engine import make_url
 from sqlalchemy.orm import Session, sessionmaker
 
+from app.db import json_codec
+
 WRITE = "wheelpoly_write"
 
 
 def make_engine(url: str, **kwargs) -> Engine:
     """Create an engine for *url* with wheelpoly's per-dialect settings."""
     u = make_url(url)
+    # documents encoded once (app.db.json_codec.Encoded) are written as they are
+    kwargs.setdefault("json_serializer", json_codec.dumps)
     if u.get_backend_name() == "sqlite":
         if u.database in (None, "", ":memory:"):
             raise ValueError("in-memory SQLite is per connection: use a file")

@@ -115,6 +115,11 @@ class DaskExecutor:
         self.futures.append(f)
         return f
 
+    def share(self, obj):
+        """*obj* on every worker once (a future the tasks take as an argument): the job's
+        pooled held-out records, which every forecast task reads, are not sent per task."""
+        return self.connected().scatter(obj, broadcast=True, hash=False)
+
     def as_completed(self, futures, timeout: float):
         from distributed import as_completed
 

@@ -31,6 +31,7 @@ import numpy as np
 from sqlalchemy.orm import sessionmaker
 
 from app.core.config import Settings
+from app.db import json_codec
 from app.db import repositories as repo
 from app.db.base import utcnow
 from app.db.models import ForecastJob, Wheel
@@ -75,12 +76,14 @@ def group_wheels(wheels: list[Any], mode: str) -> list[list[Any]]:
     return [groups[k] for k in sorted(groups, key=lambda k: (k[0], k[1], k[2] or 0))]
 
 
-def forecast_group(items: list[tuple], limits, options: dict[str, Any]) -> list[tuple]:
+def forecast_group(items: list[tuple], limits, options: dict[str, Any], pool=None) -> list[tuple]:
     """Forecast the wheels of one group (pure; runs on a worker).
 
     *items*: ``(inputs, growth, calibration[, own records, fleet records])`` per wheel
     (:class:`~wheelpoly_core.prognosis.model_choice.SkillRecords`: with them the forecast
-    weighs the growth shapes and takes the conformal band, as the upload refresh does);
+    weighs the growth shapes and takes the conformal band, as the upload refresh does; the
+    fleet records may be given as the ``(start, stop)`` of the wheel's own rows in *pool*,
+    the job's pooled records, :func:`app.services.forecasts.fleet_pool`);
     returns ``(wheel_id, doc, error)`` per wheel — one wheel's failure does not fail its
     group.
     """
@@ -90,13 +93,24 @@ def forecast_group(items: list[tuple], limits, options: dict[str, Any]) -> list[
             inputs = fsvc.resolve_start(inputs)  # bulk loads: the latest profile analysed here
             shapes = None
             if records:  # (own, fleet) held-out records: the growth shapes and conformal band
+                own, fleet = records
+                if isinstance(fleet, tuple):  # the wheel's span in the job's pool
+                    fleet = fsvc.records_without(pool, fleet)
                 shapes = fsvc.shape_plan_for(inputs, growth, limits.band, cal, (),
-                                             own=records[0], fleet=records[1])  # fmt: skip
+                                             own=own, fleet=fleet)  # fmt: skip
             doc = fsvc.compute(inputs, growth, cal, limits, shapes=shapes, **options)
             out.append((inputs.wheel_id, doc, None))
         except Exception as exc:  # recorded per wheel
             out.append((inputs.wheel_id, None, f"{type(exc).__name__}: {exc}"[:1000]))
     return out
+
+
+def records_group(items: list[tuple], band: tuple[int, int], prior) -> list[tuple]:
+    """The held-out records of a chunk of wheels (pure; runs on a worker): *items*
+    ``(wheel_id, mileage_km, band amplitudes, growth)``, *prior* the job's fleet prior of the
+    multiplier; returns ``(wheel_id, SkillRecords)`` per wheel
+    (:func:`app.services.forecasts.records_of`, as the coordinator computed them)."""
+    return [(wid, fsvc.records_of(d, a, g, band, prior)) for wid, d, a, g in items]
 
 
 def full_car_group(
@@ -264,14 +278,9 @@ def run_forecast_job(
             fits[w.id] = fsvc.own_fit(inp, g, limits.band)
             items[w.id] = (inp, g, note)
         rows = [] if full else repo.stored_own_fits(s, {w.trainset for w in wheels})
+        # the fleet prior needs every wheel's own fit: computed here (≈ 0.5 ms per wheel);
+        # the held-out records, which need the prior, are computed on the workers (below)
         prior = None if full else fsvc.fleet_prior_for(s, None, fits, rows=rows)
-        # every wheel's held-out records (its shapes' skill), pooled for the others with the
-        # stored records of the trainsets' wheels outside the job (model_choice)
-        own_recs = {} if full else {
-            wid: fsvc.own_records(inputs[wid], it[1], limits.band, prior)
-            for wid, it in items.items()
-        }  # fmt: skip
-        fleet_recs = fsvc.fleet_records(own_recs, rows)
         t_load = time.monotonic() - t0
         s.rollback()  # end the read transaction; writes below are one writer at a time
         with writing(s):
@@ -295,26 +304,14 @@ def run_forecast_job(
         n_points=fsvc.TRAJECTORY_POINTS, risk=settings.forecast_risk,
     )  # fmt: skip
     todo = [inputs[wid] for wid in wheel_ids if wid in items and wid not in done]
-    futures = {}
+    futures: dict[Any, list[int]] = {}
     loop = {"speed_kmh": config.max_speed_kmh}
     if request.get("iterations"):
         loop["n_iterations"] = int(request["iterations"])
     if request.get("revolutions"):
         loop["revolutions"] = int(request["revolutions"])
     tracker = JobProgress(len(wheel_ids), done, started=t0) if mode == "full" else None
-    for group in group_wheels(todo, mode):
-        if mode == "full":
-            # an in-process executor reports each loop iteration (a Dask worker cannot)
-            cb = _iteration_beat(factory, job_id, owner, group, tracker) if executor.local else None
-            f = executor.submit(full_car_group, group, limits, options, loop, cb)
-        else:
-            payload = [
-                (inp, items[inp.wheel_id][1], fsvc.calibration_for(fits[inp.wheel_id], prior),
-                 own_recs[inp.wheel_id], fleet_recs(inp.wheel_id))
-                for inp in group
-            ]  # fmt: skip
-            f = executor.submit(forecast_group, payload, limits, options)
-        futures[f] = [inp.wheel_id for inp in group]
+    own_recs: dict[int, Any] = {}
     notes = {wid: it[2] for wid, it in items.items()}
     n_total = len(wheel_ids)
     profile = config.to_dict() | {"km_per_day": options["km_per_day"]}
@@ -358,8 +355,34 @@ def run_forecast_job(
     slice_s = max(0.05, min(settings.forecast_lease_s / 3, timeout_s))
     running_since: dict[Any, float] = {}
     try:
+        if not full and items:
+            # every wheel's held-out records (its shapes' skill) on the workers, then pooled
+            # here for the others with the stored records of the trainsets' wheels outside
+            # the job (model_choice): each wheel's forecast needs every other wheel's
+            got = _held_out_records(
+                executor, items, limits.band, prior, factory, job_id, owner, settings, futures
+            )
+            own_recs.update(got)
+            pool, spans = fsvc.fleet_pool(own_recs, rows)
+            share = getattr(executor, "share", None)  # Dask: sent to each worker once
+            pool_arg = share(pool) if share is not None else pool
+        for group in group_wheels(todo, mode):
+            if mode == "full":
+                # an in-process executor reports each loop iteration (a Dask worker cannot)
+                cb = (_iteration_beat(factory, job_id, owner, group, tracker)
+                      if executor.local else None)  # fmt: skip
+                f = executor.submit(full_car_group, group, limits, options, loop, cb)
+            else:
+                payload = [
+                    (inp, items[inp.wheel_id][1],
+                     fsvc.calibration_for(fits[inp.wheel_id], prior),
+                     own_recs[inp.wheel_id], spans[inp.wheel_id])
+                    for inp in group
+                ]  # fmt: skip
+                f = executor.submit(forecast_group, payload, limits, options, pool_arg)
+            futures[f] = [inp.wheel_id for inp in group]
         with factory() as s:
-            waiting = set(futures)
+            waiting = {f for f in futures if not isinstance(futures[f], _Records)}
             while waiting:
                 try:
                     for f in executor.as_completed(list(waiting), slice_s):
@@ -412,6 +435,70 @@ def run_forecast_job(
                     f.cancel()
             except Exception:  # a lost scheduler cannot cancel: its tasks are gone anyway
                 log.debug("cancel of a task of job %s failed", job_id, exc_info=True)
+
+
+#: Wheels per task of the held-out records (the round before the forecasts)
+RECORDS_CHUNK = 16
+
+
+class _Records(list):
+    """The wheel ids of a held-out-records task (told apart from a forecast task's)."""
+
+
+def _held_out_records(
+    executor, items, band, prior, factory, job_id, owner, settings, futures
+) -> dict[int, Any]:
+    """Wheel id → held-out records of every wheel of *items* (in its order), computed on
+    the executor in chunks of ``RECORDS_CHUNK`` wheels (:func:`records_group`). The
+    coordinator waits as for the forecasts: the lease renewed every slice, a cancellation
+    noticed, a lost scheduler an :class:`~app.jobs.runner.ExecutorUnavailable`; a chunk whose
+    task failed or ran past the task timeout is computed here (the same pure function: the
+    same records). The tasks' futures are added to *futures* (cancelled with the job's)."""
+    plain = [(wid, it[0].mileage_km, it[0].band_amplitude_um, it[1]) for wid, it in items.items()]
+    chunks = [plain[i : i + RECORDS_CHUNK] for i in range(0, len(plain), RECORDS_CHUNK)]
+    mine: dict[Any, list] = {}
+    for chunk in chunks:
+        f = executor.submit(records_group, chunk, band, prior)
+        futures[f] = _Records(wid for wid, *_ in chunk)
+        mine[f] = chunk
+    got: dict[int, Any] = {}
+    timeout_s = settings.forecast_task_timeout_s
+    slice_s = max(0.05, min(settings.forecast_lease_s / 3, timeout_s))
+    running_since: dict[Any, float] = {}
+    waiting = set(mine)
+    with factory() as s:
+        while waiting:
+            try:
+                for f in executor.as_completed(list(waiting), slice_s):
+                    waiting.discard(f)
+                    try:
+                        got.update(f.result())
+                    except Exception as exc:
+                        lost = getattr(executor, "lost", None)
+                        if lost is not None and lost(exc):  # the scheduler went, not the task
+                            from app.jobs.runner import ExecutorUnavailable
+
+                            raise ExecutorUnavailable(
+                                f"Dask scheduler {getattr(executor, 'address', '')} lost "
+                                f"while the job ran ({type(exc).__name__})"
+                            ) from exc
+                        log.warning("job %s: a records task failed (%s: %s); computed here",
+                                    job_id, type(exc).__name__, exc)  # fmt: skip
+                        got.update(records_group(mine[f], band, prior))
+            except TimeoutError:
+                pass
+            if not waiting:
+                break
+            now = time.monotonic()
+            for f in executor.running(list(waiting)):
+                running_since.setdefault(f, now)
+            for f in [f for f in waiting if now - running_since.get(f, now) > timeout_s]:
+                waiting.discard(f)
+                f.cancel()
+                log.warning("job %s: a records task timed out; computed here", job_id)
+                got.update(records_group(mine[f], band, prior))
+            _keep_lease(s, job_id, owner)
+    return {wid: got[wid] for wid in items}
 
 
 def job_outcome(n_ok: int, n_failed: int) -> tuple[str, str | None]:
@@ -476,50 +563,38 @@ def _write(s, job_id, wheel_id, doc, err, fit, settings, mode, adopt=False, skil
         _store(s, job_id, s.get(Wheel, wheel_id), doc, fit, settings, mode, skill=skill)
 
 
-def _store(
-    s, job_id, wheel, doc, fit, settings, mode, row=fsvc._UNREAD, skill=None, health=True
-) -> bool:
-    """The wheel's latest forecast from *doc* and (with *health*) its health; True when the
-    forecast was stored."""
+def _store(s, job_id, wheel, doc, fit, settings, mode, skill=None) -> bool:
+    """The wheel's latest forecast from *doc* and its health; True when the forecast was
+    stored."""
     own = fsvc.own_fit_doc(fit, skill)  # the fit and the wheel's held-out records
-    stored = fsvc.store_latest(
-        s, wheel.id, wheel.trainset, doc, mode=mode, own=own, job_id=job_id, _row=row
-    )
-    if stored and health:
+    stored = fsvc.store_latest(s, wheel.id, wheel.trainset, doc, mode=mode, own=own, job_id=job_id)
+    if stored:
         refresh_health(s, wheel, settings)
     return stored is not None
 
 
 def _write_batch(s, job_id, rows, fits, settings, mode, adopt=False, skills=None) -> set[int]:
-    """:func:`_write` for a batch of ``(wheel_id, doc, error)``: the results in one insert;
-    for an adopted job the wheels and their stored forecast rows read in one query each;
-    the wheel ids written. *skills*: wheel id → held-out records, stored with the own fit."""
-    written = repo.add_results(s, job_id, rows)
+    """:func:`_write` for a batch of ``(wheel_id, doc, error)``: each document encoded once
+    (``json_codec.encode``: the result row and the wheel's forecast row write the same text),
+    the results in one insert; for an adopted job the wheels read in one query, their
+    forecast rows upserted in bulk (:func:`app.services.forecasts.store_latest_many`), their
+    health refreshed in bulk; the wheel ids written. *skills*: wheel id → held-out records,
+    stored with the own fit."""
+    encoded = {wid: json_codec.encode(doc) for wid, doc, _ in rows if doc is not None}
+    written = repo.add_results(s, job_id, rows, encoded)
     if not adopt:
         return written
     skills = skills or {}
     ok = [(wid, doc) for wid, doc, _ in rows if doc is not None and wid in written]
     if ok:
-        ids = [wid for wid, _ in ok]
-        wheels = repo.wheels_by_ids(s, ids)
-        stored = repo.forecast_rows(s, ids)
-        changed = [
-            wheels[wid]
+        wheels = repo.wheels_by_ids(s, [wid for wid, _ in ok])
+        entries = [
+            (wid, wheels[wid].trainset, doc, encoded[wid],
+             fsvc.own_fit_doc(fits.get(wid), skills.get(wid)))
             for wid, doc in ok
-            if _store(
-                s,
-                job_id,
-                wheels[wid],
-                doc,
-                fits.get(wid),
-                settings,
-                mode,
-                row=stored.get(wid),
-                skill=skills.get(wid),
-                health=False,
-            )
-        ]
-        refresh_health_many(s, changed, settings)
+        ]  # fmt: skip
+        stored = fsvc.store_latest_many(s, entries, mode=mode, job_id=job_id)
+        refresh_health_many(s, [wheels[wid] for wid, _ in ok if wid in stored], settings)
     return written
 
 

@@ -49,6 +49,7 @@ __all__ = [
     "WheelInputs",
     "calibration_for",
     "compute",
+    "fleet_pool",
     "fleet_prior_for",
     "fleet_records",
     "growth_rates",
@@ -57,9 +58,12 @@ __all__ = [
     "own_fit",
     "own_fit_doc",
     "own_records",
+    "records_of",
+    "records_without",
     "refresh_forecast",
     "shape_plan_for",
     "store_latest",
+    "store_latest_many",
     "summary",
 ]
 
@@ -504,10 +508,15 @@ def shape_plan_for(
 def own_records(inputs: WheelInputs, growth: np.ndarray, band, prior):
     """The wheel's held-out records (``model_choice.skill_records``) with the multiplier's
     fleet prior *prior*."""
+    return records_of(inputs.mileage_km, inputs.band_amplitude_um, growth, band, prior)
+
+
+def records_of(mileage_km, band_amplitude_um, growth: np.ndarray, band, prior):
+    """:func:`own_records` from the plain history (what a worker is sent)."""
     from wheelpoly_core.prognosis.model_choice import skill_records
 
     g = np.asarray(growth, dtype=float)[band[0] - 1 : band[1]]
-    return skill_records(inputs.mileage_km, inputs.band_amplitude_um, g, prior=prior)
+    return skill_records(mileage_km, band_amplitude_um, g, prior=prior)
 
 
 def fleet_records(own: dict[int, Any], rows):
@@ -519,6 +528,36 @@ def fleet_records(own: dict[int, Any], rows):
     stored = [SkillRecords.from_dict((d or {}).get("skill")) for wid, d in rows if wid not in own]
     base = SkillRecords.concat(stored)
     return lambda wid: SkillRecords.concat([base, *(r for k, r in own.items() if k != wid)])
+
+
+def fleet_pool(own: dict[int, Any], rows):
+    """The records :func:`fleet_records` pools, in one array: ``(pool, spans)``, *pool* the
+    stored records of the wheels in *rows* not in *own*, then those in *own* in its order,
+    and *spans* wheel id → (start, stop) of its own rows in *pool*. The fleet records of a
+    wheel are *pool* without its span (:func:`records_without`): the same rows in the same
+    order as ``fleet_records(own, rows)(wheel_id)``, so a worker builds them from one shared
+    pool instead of being sent a copy per wheel (the copies grow with the fleet squared)."""
+    from wheelpoly_core.prognosis.model_choice import SkillRecords
+
+    stored = [SkillRecords.from_dict((d or {}).get("skill")) for wid, d in rows if wid not in own]
+    n = sum(r.n for r in stored if r is not None)
+    spans = {}
+    for wid, r in own.items():
+        k = r.n if r is not None else 0
+        spans[wid] = (n, n + k)
+        n += k
+    return SkillRecords.concat([*stored, *own.values()]), spans
+
+
+def records_without(pool, span: tuple[int, int]):
+    """*pool* (:func:`fleet_pool`) without the rows *span*: one wheel's fleet records."""
+    from wheelpoly_core.prognosis.model_choice import SkillRecords
+
+    a, b = span
+    return SkillRecords(
+        np.concatenate([pool.horizon_km[:a], pool.horizon_km[b:]]),
+        np.concatenate([pool.error_db[:a], pool.error_db[b:]]),
+    )
 
 
 def own_fit_doc(fit, skill) -> dict | None:
@@ -677,6 +716,48 @@ def store_latest(
             setattr(row, k, v)
     session.flush()
     return row
+
+
+def store_latest_many(
+    session: Session, entries: list[tuple], *, mode: str, job_id: int | None = None
+) -> set[int]:
+    """:func:`store_latest` of many wheels (no commit): *entries* ``(wheel_id, trainset, doc,
+    encoded, own)`` with the document also as encoded JSON (``app.db.json_codec.encode``,
+    written as is); the stored rows' profile ids read in one query, the stored rows updated
+    in one executemany statement and the missing ones inserted in one (no row object enters
+    the session). The same rule: a forecast from an older profile than the stored one's is
+    not stored unless that profile was withdrawn or moved. Returns the wheel ids stored."""
+    stored = repo.forecast_profile_ids(session, [e[0] for e in entries])
+    updates, inserts, done = [], [], set()
+    for wheel_id, trainset, doc, encoded, own in entries:
+        pid = doc.get("profile_id")
+        exists = wheel_id in stored
+        spid = stored.get(wheel_id)
+        if exists and spid and pid and pid < spid:
+            p = session.get(Profile, spid)
+            if p is not None and p.withdrawn_at is None and p.wheel_id == wheel_id:
+                continue
+        values = dict(
+            wheel_id=wheel_id, trainset=trainset, mode=mode, job_id=job_id, profile_id=pid,
+            own_fit=own, result=encoded, updated_at=utcnow(), **summary(doc),
+        )  # fmt: skip
+        if not exists:
+            inserts.append(values)
+        else:
+            if mode != "screening":
+                values.pop("own_fit")  # the fleet prior pools screening fits: keep the stored one
+            updates.append(values)
+        done.add(wheel_id)
+    repo.update_forecasts(session, updates)
+    docs = {e[0]: e[2] for e in entries}
+
+    def one(values):  # a concurrent writer inserted some: as store_latest does, one by one
+        values = dict(values, result=docs[values["wheel_id"]])
+        repo.insert_forecast(session, values.pop("wheel_id"), values)
+
+    repo.insert_forecasts(session, inserts, one)
+    session.flush()
+    return done
 
 
 def upload_config(s: Settings) -> GrowthConfig:

@@ -333,14 +333,37 @@ def refresh_health(
 
 def refresh_health_many(session: Session, wheels: list[Wheel], s: Settings) -> None:
     """:func:`refresh_health` of many wheels: their states in one query per 2 000 wheels,
-    their latest profiles in one more, one flush (no commit). Call it after their forecasts
-    are flushed (the state reads them)."""
+    their latest profiles in one more, the stored rows updated in (at most) two executemany
+    statements, the new ones in one flush (no commit). Call it after their forecasts are
+    flushed (the state reads them)."""
     session.flush()
     states = repo.latest_states(session, [w.id for w in wheels])
     pids = [st.profile_id for st in states.values() if st.profile_id is not None]
     # held here, so _compute's session.get finds them in the identity map
     held = repo.profiles_by_ids(session, pids) if pids else []
+    changed, moved, stale = [], [], []
     for w in wheels:
-        refresh_health(session, w, s, _state=states[w.id], _flush=False)
+        state = states[w.id]
+        row = state.WheelHealth
+        if row is None:  # a first health row: as refresh_health writes it
+            refresh_health(session, w, s, _state=state, _flush=False)
+            continue
+        # the stored rows in two executemany UPDATEs (the end state refresh_health leaves:
+        # status, reasons, version and time when one of them or the due date changed; else
+        # only the plan order, when it moved)
+        status, reasons = _compute(session, state, s)
+        order = plan_order(state)
+        if row.status != status or row.reasons != reasons or row.due_date != order["due_date"]:
+            changed.append({"wheel_id": w.id, "status": status, "reasons": reasons,
+                            "updated_at": utcnow(), **order})  # fmt: skip
+        elif any(getattr(row, k) != v for k, v in order.items()):
+            moved.append({"wheel_id": w.id, **order})
+        else:
+            continue
+        stale.append(row)
+    repo.update_health_rows(session, changed, bump_version=True)
+    repo.update_health_rows(session, moved)
     session.flush()
+    for row in stale:  # read again if used before the commit
+        session.expire(row)
     del held

@@ -222,3 +222,174 @@ def test_a_batch_with_an_existing_result_writes_the_others_once(app, fleet):
         q = select(ForecastResult).where(ForecastResult.job_id == job.id)
         got = {r.wheel_id: (r.km_to_alarm, r.error) for r in s.scalars(q)}
     assert got == {ids[0]: (1.0, None), ids[1]: (None, "failed"), ids[2]: (3.0, None)}
+
+
+# the coordinator's share (issue 17, item 4): held-out records on the workers, one pool ---------
+
+
+def test_each_wheels_span_cut_from_the_pool_is_its_fleet_records_bit_for_bit():
+    """``records_without(pool, span)`` gives every wheel the rows ``fleet_records`` gave it
+    (the stored records of wheels outside the job, then the others' in job order), byte for
+    byte — including wheels without records and a stored wheel that is also in the job."""
+    from wheelpoly_core.prognosis.model_choice import SHAPES, SkillRecords
+
+    rng = np.random.default_rng(7)
+
+    def recs(n):
+        e = np.round(rng.normal(size=(n, len(SHAPES))), 4)
+        e[rng.random(e.shape) < 0.2] = np.nan
+        return SkillRecords(np.round(rng.uniform(1e3, 4e4, n), 1), e)
+
+    own = {11: recs(5), 12: SkillRecords.empty(), 13: recs(1), 14: recs(40), 15: recs(3)}
+    rows = [(1, {"skill": recs(4).to_dict()}), (2, None), (3, {"multiplier": 1.0}),
+            (12, {"skill": recs(2).to_dict()}), (4, {"skill": recs(6).to_dict()})]  # fmt: skip
+    reference = fsvc.fleet_records(own, rows)
+    pool, spans = fsvc.fleet_pool(own, rows)
+    assert pool.n == 4 + 6 + 5 + 1 + 40 + 3
+    for wid in own:
+        got, want = fsvc.records_without(pool, spans[wid]), reference(wid)
+        assert got.horizon_km.shape == want.horizon_km.shape
+        assert got.error_db.shape == want.error_db.shape
+        assert got.horizon_km.tobytes() == want.horizon_km.tobytes()
+        assert got.error_db.tobytes() == want.error_db.tobytes()
+    # nothing to pool: every wheel gets the empty records
+    pool, spans = fsvc.fleet_pool({5: SkillRecords.empty()}, [])
+    got = fsvc.records_without(pool, spans[5])
+    assert got.n == 0 and got.error_db.shape == (0, len(SHAPES))
+
+
+class _Records(ThreadExecutor):
+    """Counts its held-out-records tasks (failing them with *fail*: the coordinator then
+    computes them) and keeps every forecast document its tasks return."""
+
+    def __init__(self, workers, fail=False):
+        super().__init__(workers)
+        self.fail, self.docs, self.n_records = fail, {}, 0
+
+    def submit(self, fn, *args):
+        if fn is tasks.records_group:
+            self.n_records += 1
+            return super().submit(_boom if self.fail else fn, *args)
+
+        def keep(*a):
+            out = fn(*a)
+            self.docs.update({wid: doc for wid, doc, _ in out})
+            return out
+
+        return super().submit(keep, *args)
+
+
+def _boom(*_):
+    raise RuntimeError("worker lost its records")
+
+
+@pytest.mark.parametrize("fail", [False, True], ids=["workers", "computed-here"])
+def test_held_out_records_equal_those_the_coordinator_computed(app, settings, fleet, fail):
+    """A fleet job's held-out records come from the workers (tasks of RECORDS_CHUNK wheels):
+    each wheel's stored records equal, byte for byte, those computed as the coordinator
+    computed them before (``own_records`` with the job's fleet prior, from the same stored
+    fits); so do they when every records task fails (then computed in the coordinator); and
+    every document read back, result and latest forecast, equals the one its task returned
+    (encoded once, written twice)."""
+    from app.db.models import WheelForecast
+    from app.schemas.forecasts import ForecastIn
+    from app.services.forecast_jobs import create_job
+    from wheelpoly_core.prognosis.model_choice import SkillRecords
+
+    limits = fsvc.limits_of(settings)
+    config = fsvc.GrowthConfig(speed_kmh=300.0)
+    with app.state.sessionmaker() as s:  # the reference, from what the job will read
+        wheels = repo.all_wheels(s)
+        inputs = fsvc.load_inputs_bulk(s, wheels, settings)
+        fits, growth = {}, {}
+        for w in wheels:
+            if inputs[w.id].start_ref is not None:
+                growth[w.id] = fsvc.growth_rates(config, inputs[w.id].radius_m)[0]
+                fits[w.id] = fsvc.own_fit(inputs[w.id], growth[w.id], limits.band)
+        rows = repo.stored_own_fits(s, {w.trainset for w in wheels})
+        prior = fsvc.fleet_prior_for(s, None, fits, rows=rows)
+        job, _ = create_job(s, ForecastIn(**BODY), None, None)
+        jid = job.id
+    ex = _Records(2, fail=fail)
+    try:
+        assert tasks.run_forecast_job(jid, app.state.sessionmaker, settings, ex) == "partial"
+    finally:
+        ex.shutdown()
+    assert ex.n_records == 4  # 64 wheels with a profile, 16 per task
+    got = _results(app, jid)
+    with app.state.sessionmaker() as s:
+        stored = dict(s.execute(select(WheelForecast.wheel_id, WheelForecast.own_fit)).all())
+        latest = dict(s.execute(select(WheelForecast.wheel_id, WheelForecast.result)).all())
+    assert len(ex.docs) == 64
+    for wid, doc in ex.docs.items():  # (the coordinator's notes and profile added)
+        assert got[wid][0] == doc and latest[wid] == doc
+    n_records = 0
+    for wid, g in growth.items():
+        want = fsvc.own_records(inputs[wid], g, limits.band, prior)
+        have = SkillRecords.from_dict((stored[wid] or {}).get("skill"))
+        if want.n == 0:
+            assert have is None
+            continue
+        n_records += 1
+        assert have.horizon_km.tobytes() == want.horizon_km.tobytes()
+        assert np.array_equal(have.error_db, want.error_db, equal_nan=True)
+    assert n_records >= 32
+
+
+def test_the_batch_upsert_keeps_the_rule_of_the_single_one(app, settings, fleet):
+    """``store_latest_many`` stores as ``store_latest`` does: a new row inserted, a stored
+    row updated, a forecast from an older profile than the stored one's skipped while that
+    profile is active, stored once it is withdrawn; full mode keeps the stored own fit."""
+    from app.db import json_codec
+    from app.db.models import Profile, WheelForecast
+
+    with app.state.sessionmaker() as s:
+        wheels = repo.all_wheels(s)[:3]
+        pids = {w.id: [p.id for p in repo.list_profiles(s, w.id)] for w in wheels}
+        a, b, c = (w.id for w in wheels)
+
+        def doc(wid, pid, km):
+            return {"profile_id": pid, "km_to_alarm": km, "km_to_alarm_band": [km - 1, km + 1],
+                    "calibration": {"source": "wheel"}, "dominant_order": 20}  # fmt: skip
+
+        def entries(docs, own):
+            return [(w, "T", d, json_codec.encode(d), own) for w, d in docs.items()]
+
+        first = {a: doc(a, pids[a][-1], 100.0), b: doc(b, pids[b][-1], 200.0)}
+        assert fsvc.store_latest_many(s, entries(first, {"m": 1}), mode="screening") == {a, b}
+        s.commit()
+        # a: an older profile than the stored one's (active): skipped; b: the same profile,
+        # updated; c: no row yet, inserted
+        later = {a: doc(a, pids[a][-2], 111.0), b: doc(b, pids[b][-1], 222.0),
+                 c: doc(c, pids[c][-1], 333.0)}  # fmt: skip
+        assert fsvc.store_latest_many(s, entries(later, {"m": 2}), mode="screening") == {b, c}
+        s.commit()
+        rows = {r.wheel_id: r for r in s.scalars(select(WheelForecast))}
+        assert (rows[a].km_to_alarm, rows[a].own_fit, rows[a].result) == (100.0, {"m": 1}, first[a])
+        assert (rows[b].km_to_alarm, rows[b].own_fit, rows[b].result) == (222.0, {"m": 2}, later[b])
+        assert (rows[c].km_to_alarm_low, rows[c].km_to_alarm_high) == (332.0, 334.0)
+        assert rows[c].result == later[c] and rows[c].trainset == "T"
+        # the stored profile of a withdrawn: the older one's forecast is stored; full mode
+        # keeps the stored own fit
+        s.get(Profile, pids[a][-1]).withdrawn_at = datetime(2026, 12, 1, tzinfo=UTC)
+        s.flush()
+        assert fsvc.store_latest_many(s, entries({a: later[a]}, {"m": 3}), mode="full",
+                                      job_id=None) == {a}  # fmt: skip
+        s.commit()
+        s.expire_all()
+        row = s.scalar(select(WheelForecast).where(WheelForecast.wheel_id == a))
+        assert (row.km_to_alarm, row.mode, row.own_fit) == (111.0, "full", {"m": 1})
+        assert row.result == later[a]
+
+
+def test_an_encoded_document_is_written_as_is_and_refused_by_a_plain_serializer():
+    import json
+
+    from app.db import json_codec
+
+    d = {"a": [1.0, 0.1, 1e-7, 123456789.123], "b": None, "c": "é", "n": 2**70}
+    enc = json_codec.encode(d)
+    assert json.loads(json_codec.dumps(enc)) == d  # (2**70: the standard library's text)
+    assert json_codec.dumps({"x": 1}) == json.dumps({"x": 1})
+    with pytest.raises(TypeError):
+        json.dumps(enc)

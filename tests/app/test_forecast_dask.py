@@ -68,7 +68,8 @@ def test_dask_job_matches_inline(app, client, settings, dask_client):
     jid = _job(factory, {"trainset": TRAINSET, "speed_kmh": 300.0, "adopt": True})
     ex = DaskExecutor(dask_client)
     assert run_forecast_job(jid, factory, settings, ex) == "succeeded"
-    assert len(ex.futures) == 16  # one task per bogie: 8 cars x 2 bogies
+    # one task per bogie (8 cars x 2 bogies) after 4 of the held-out records (16 wheels each)
+    assert len(ex.futures) == 16 + 4
     dask_res = _results(factory, jid)
     assert len(dask_res) == 64 and all(r.error is None for r in dask_res.values())
     # the same wheels on the in-process runner (same stored fleet fits, same prior)

@@ -117,7 +117,9 @@ def test_a_job_lost_to_an_outage_is_requeued_and_resumes(app, settings):
         s.add(job)
         s.commit()
         jid = job.id
-    outage = _OutageExecutor(n_ok=3)  # 3 of the 16 bogie tasks ran before the outage
+    # the 4 held-out-records tasks (16 wheels each) and 3 of the 16 bogie tasks ran before
+    # the outage
+    outage = _OutageExecutor(n_ok=4 + 3)
     runner = InlineRunner(factory, settings=settings)
     runner.use_executor(outage)  # both lanes (this 64-wheel screening is a small job)
     try:

@@ -14,15 +14,17 @@ from app.db.models import ForecastRefresh, Trainset, Wheel, WheelForecast, Wheel
 __all__ = [
     "done_refresh",
     "enqueue_refresh",
+    "forecast_profile_ids",
     "forecast_row",
-    "forecast_rows",
     "insert_forecast",
+    "insert_forecasts",
     "latest_forecast",
     "model_disagrees",
     "pending_refreshes",
     "plan_page",
     "plan_source_rows",
     "stored_own_fits",
+    "update_forecasts",
 ]
 
 
@@ -40,19 +42,51 @@ def forecast_row(session: Session, wheel_id: int) -> WheelForecast | None:
     )
 
 
-def forecast_rows(session: Session, wheel_ids) -> dict[int, WheelForecast]:
-    """Wheel id → its stored forecast row (as :func:`forecast_row`), for many wheels."""
+def forecast_profile_ids(session: Session, wheel_ids) -> dict[int, int | None]:
+    """Wheel id → the profile id of its stored forecast row, for the wheels of *wheel_ids*
+    that have one (plain values: no row object enters the session)."""
     from app.db.repositories.wheels import _chunks
 
-    out: dict[int, WheelForecast] = {}
+    fc = WheelForecast
+    out: dict[int, int | None] = {}
     for chunk in _chunks(wheel_ids):
-        rows = session.scalars(
-            select(WheelForecast)
-            .where(WheelForecast.wheel_id.in_(chunk))
-            .options(defer(WheelForecast.result), defer(WheelForecast.own_fit))
-        )
-        out.update({r.wheel_id: r for r in rows})
+        q = select(fc.wheel_id, fc.profile_id).where(fc.wheel_id.in_(chunk))
+        out.update(dict(session.execute(q).all()))
     return out
+
+
+def update_forecasts(session: Session, rows: list[dict[str, Any]]) -> None:
+    """Update many wheels' forecast rows in one executemany statement (no commit): *rows*
+    each ``{"wheel_id": …, column: value, …}``, every row with the same columns."""
+    from sqlalchemy import bindparam
+
+    if not rows:
+        return
+    t = WheelForecast.__table__
+    cols = [k for k in rows[0] if k != "wheel_id"]
+    stmt = (
+        t.update()
+        .where(t.c.wheel_id == bindparam("b_wheel_id"))
+        .values({c: bindparam(f"b_{c}", type_=t.c[c].type) for c in cols})
+    )
+    params = [{f"b_{k}": v for k, v in r.items()} for r in rows]
+    session.execute(stmt, params)
+
+
+def insert_forecasts(session: Session, rows: list[dict[str, Any]], fallback) -> None:
+    """Insert many wheels' forecast rows in one statement (no commit); when one exists
+    already (a concurrent writer inserted it), each row goes through *fallback(row)*
+    instead (:func:`insert_forecast`'s update of the existing row)."""
+    from sqlalchemy import insert
+
+    if not rows:
+        return
+    try:
+        with session.begin_nested():
+            session.execute(insert(WheelForecast.__table__), rows)
+    except IntegrityError:
+        for r in rows:
+            fallback(r)
 
 
 def insert_forecast(session: Session, wheel_id: int, values: dict[str, Any]) -> WheelForecast:

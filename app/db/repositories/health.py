@@ -20,6 +20,7 @@ __all__ = [
     "health_versions_since",
     "latest_state",
     "latest_states",
+    "update_health_rows",
 ]
 
 
@@ -180,3 +181,18 @@ def latest_states(session: Session, wheel_ids) -> dict[int, object]:
         for row in session.execute(_state_statement(True), {"wheel_ids": chunk}):
             out[row.wheel_id] = row
     return out
+
+
+def update_health_rows(session: Session, rows: list[dict], *, bump_version: bool = False) -> None:
+    """Update many wheels' health rows in one executemany statement (no commit): *rows* each
+    ``{"wheel_id": …, column: value, …}``, every row with the same columns; with
+    *bump_version* each row's ``version`` also goes up by one (in SQL)."""
+    if not rows:
+        return
+    t = WheelHealth.__table__
+    cols = [k for k in rows[0] if k != "wheel_id"]
+    values = {c: bindparam(f"b_{c}", type_=t.c[c].type) for c in cols}
+    if bump_version:
+        values["version"] = t.c.version + 1
+    stmt = t.update().where(t.c.wheel_id == bindparam("b_wheel_id")).values(values)
+    session.execute(stmt, [{f"b_{k}": v for k, v in r.items()} for r in rows])

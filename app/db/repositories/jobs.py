@@ -207,17 +207,19 @@ def add_result(
     return True
 
 
-def add_results(session: Session, job_id: int, rows) -> set[int]:
+def add_results(session: Session, job_id: int, rows, encoded=None) -> set[int]:
     """Insert many (job, wheel) results — *rows*: ``(wheel_id, doc, error)`` — in one
     statement; the wheel ids written. When one of them exists already (a process that took
-    the job over wrote it), each is inserted on its own as :func:`add_result` does."""
+    the job over wrote it), each is inserted on its own as :func:`add_result` does.
+    *encoded*: wheel id → its document already encoded (``app.db.json_codec.Encoded``)."""
     from sqlalchemy import insert
 
+    encoded = encoded or {}
     values = [
         dict(
             job_id=job_id,
             wheel_id=wid,
-            result=doc if doc is not None else {"error": err},
+            result=encoded.get(wid, doc) if doc is not None else {"error": err},
             km_to_alarm=None if doc is None else doc.get("km_to_alarm"),
             error=err,
             created_at=utcnow(),

@@ -1,0 +1,51 @@
+"""JSON of the database's document columns: the serializer of every engine
+(:func:`app.db.session.make_engine`) and documents encoded once for several writes.
+
+A fleet job writes each forecast document twice (its ``forecast_result`` row and, adopted,
+the wheel's ``wheel_forecast`` row): :func:`encode` turns it into JSON text once (orjson: ≈ 10×
+the standard library's speed on these 30 kB documents of floats) and the engines'
+:func:`dumps` writes that text as it is; everything else is encoded as before (``json.dumps``).
+The text parses to the same values (floats in their shortest round-trip form); documents must
+hold no non-finite floats (the forecast documents are cleaned of them: orjson writes them as
+``null``).
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+import orjson
+
+__all__ = ["Encoded", "dumps", "encode"]
+
+
+class Encoded:
+    """A JSON document already encoded: its *text*. Not a ``str`` on purpose: an engine
+    without :func:`dumps` refuses it (``not JSON serializable``) instead of storing a JSON
+    string."""
+
+    __slots__ = ("text",)
+
+    def __init__(self, text: str):
+        self.text = text
+
+    def __repr__(self) -> str:
+        return f"Encoded({len(self.text)} chars)"
+
+
+def encode(doc: Any) -> Encoded:
+    """*doc* as JSON text, once (orjson; the standard library for what orjson refuses, e.g.
+    integers beyond 64 bits or non-string keys)."""
+    try:
+        return Encoded(orjson.dumps(doc).decode())
+    except TypeError:
+        return Encoded(json.dumps(doc))
+
+
+def dumps(obj: Any) -> str:
+    """The engines' JSON serializer: an :class:`Encoded` document's text as it is, anything
+    else ``json.dumps`` (the default it replaces)."""
+    if type(obj) is Encoded:
+        return obj.text
+    return json.dumps(obj)
