@@ -407,10 +407,7 @@ def run_forecast_job(
                     pass
                 if not waiting:
                     break
-                now = time.monotonic()
-                for f in executor.running(list(waiting)):
-                    running_since.setdefault(f, now)
-                late = [f for f in waiting if now - running_since.get(f, now) > timeout_s]
+                late = _late_tasks(executor, waiting, running_since, timeout_s)
                 rows = []
                 for f in late:  # per task: the time it has been running, not the job's
                     waiting.discard(f)
@@ -435,6 +432,16 @@ def run_forecast_job(
                     f.cancel()
             except Exception:  # a lost scheduler cannot cancel: its tasks are gone anyway
                 log.debug("cancel of a task of job %s failed", job_id, exc_info=True)
+
+
+def _late_tasks(executor, waiting: set, running_since: dict, timeout_s: float) -> list:
+    """The futures of *waiting* that have been running on a worker for more than
+    *timeout_s* [s] (the task timeout counts from the task's start, not the job's);
+    *running_since* keeps when each was first seen running."""
+    now = time.monotonic()
+    for f in executor.running(list(waiting)):
+        running_since.setdefault(f, now)
+    return [f for f in waiting if now - running_since.get(f, now) > timeout_s]
 
 
 #: Wheels per task of the held-out records (the round before the forecasts)
@@ -489,10 +496,7 @@ def _held_out_records(
                 pass
             if not waiting:
                 break
-            now = time.monotonic()
-            for f in executor.running(list(waiting)):
-                running_since.setdefault(f, now)
-            for f in [f for f in waiting if now - running_since.get(f, now) > timeout_s]:
+            for f in _late_tasks(executor, waiting, running_since, timeout_s):
                 waiting.discard(f)
                 f.cancel()
                 log.warning("job %s: a records task timed out; computed here", job_id)
