@@ -247,8 +247,39 @@ def storage_cause(exc: BaseException) -> str | None:
     return None
 
 
+#: PostgreSQL SQLSTATEs of a transaction rolled back for a concurrent one (serialization
+#: failure, deadlock detected): the same request succeeds when sent again.
+_PG_TRANSIENT_CODES = ("40001", "40P01")
+
+
+def transient_conflict(exc: BaseException) -> str | None:
+    """A short cause when *exc* rolled the transaction back because of a concurrent one
+    (PostgreSQL 40001/40P01), else ``None``."""
+    from sqlalchemy import exc as sa_exc
+
+    orig = getattr(exc, "orig", None) if isinstance(exc, sa_exc.DBAPIError) else None
+    code = getattr(orig, "sqlstate", None) or getattr(orig, "pgcode", None)
+    if code not in _PG_TRANSIENT_CODES:
+        return None
+    first = (str(orig).strip().splitlines() or [""])[0][:200]
+    return f"{first} (SQLSTATE {code})"
+
+
 def unexpected_problem(exc: BaseException) -> Problem:
-    """503 with the cause for a storage failure, else a logged 500 without internals."""
+    """503 with the cause for a storage failure or a transaction that a concurrent one rolled
+    back (nothing was stored; send it again), else a logged 500 without internals."""
+    conflict = transient_conflict(exc)
+    if conflict is not None:
+        log.warning("transaction rolled back by a concurrent one: %s", conflict)
+        return Problem(
+            503,
+            f"a concurrent write rolled this request back, nothing was stored; send it again:"
+            f" {conflict}",
+            title="Service Unavailable",
+            type_=TYPE_BASE + "concurrent-write",
+            errors=[field_error("database", conflict)],
+            headers={"Retry-After": "1"},
+        )
     cause = storage_cause(exc)
     if cause is not None:
         log.error("storage failure: %s", cause)

@@ -561,10 +561,12 @@ def _write(s, job_id, wheel_id, doc, err, fit, settings, mode, adopt=False, skil
     of an adopted job (``adopt: true``) also becomes the wheel's latest forecast and
     refreshes its health (a what-if job's results stay its own), its own fit stored with its
     held-out records *skill*, as the upload refresh stores them."""
+    if doc is not None and adopt:  # the wheel's row lock first, as every writer of a wheel
+        wheel = repo.wheel_for_write(s, wheel_id)  # takes it (uploads, the refresh drainer)
     if not repo.add_result(s, job_id, wheel_id, doc, err):
         return
     if doc is not None and adopt:
-        _store(s, job_id, s.get(Wheel, wheel_id), doc, fit, settings, mode, skill=skill)
+        _store(s, job_id, wheel, doc, fit, settings, mode, skill=skill)
 
 
 def _store(s, job_id, wheel, doc, fit, settings, mode, skill=None) -> bool:
@@ -585,13 +587,16 @@ def _write_batch(s, job_id, rows, fits, settings, mode, adopt=False, skills=None
     health refreshed in bulk; the wheel ids written. *skills*: wheel id → held-out records,
     stored with the own fit."""
     encoded = {wid: json_codec.encode(doc) for wid, doc, _ in rows if doc is not None}
+    if adopt:  # the wheels' row locks first, in id order, before the results' inserts (their
+        # foreign keys share-lock the wheel rows): as every writer of a wheel takes them
+        wheels = repo.wheels_by_ids(s, [wid for wid, doc, _ in rows if doc is not None],
+                                    for_write=True)  # fmt: skip
     written = repo.add_results(s, job_id, rows, encoded)
     if not adopt:
         return written
     skills = skills or {}
     ok = [(wid, doc) for wid, doc, _ in rows if doc is not None and wid in written]
     if ok:
-        wheels = repo.wheels_by_ids(s, [wid for wid, _ in ok])
         entries = [
             (wid, wheels[wid].trainset, doc, encoded[wid],
              fsvc.own_fit_doc(fits.get(wid), skills.get(wid)))

@@ -890,7 +890,11 @@ def _drain(bind, s: Settings, batch: int = 64) -> int:
                 return n
             for wheel_id, requested_at in rows:
                 with factory() as session, writing(session):
-                    wheel = session.get(Wheel, wheel_id)
+                    # the wheel's row lock first, as every writer of a wheel takes it (an
+                    # upload, a correction, a job's results): without it the drainer (health
+                    # row, then queue row) and an upload (queue row, then health row)
+                    # deadlocked on PostgreSQL
+                    wheel = repo.wheel_for_write(session, wheel_id)
                     if wheel is not None:
                         refresh_forecast(session, wheel, s)
                         refresh_health(session, wheel, s)

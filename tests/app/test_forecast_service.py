@@ -165,3 +165,72 @@ def test_deferred_refresh_follows_the_commit(app, client, auth):
     fc = client.get(f"/api/v1/wheels/{WHEEL}/forecast", headers=auth("reader")).json()
     assert fc["km_to_alarm"] == pytest.approx(_hand_km_to_alarm(), rel=0.10)
     assert _reason(_health(client, auth), "forecast")["data"]["km_to_alarm"] == fc["km_to_alarm"]
+
+
+def test_upload_and_deferred_refresh_of_one_wheel_take_turns(
+    app, client, auth, monkeypatch, caplog
+):
+    """The drainer refreshing a wheel while an upload of the same wheel is writing. On
+    PostgreSQL the two deadlocked (500 ``DeadlockDetected`` on the upload): the drainer held
+    the wheel's health row and waited for its queue row to remove it, the upload held the
+    queue row (re-queued) and waited for the health row. Both now take the wheel's row lock
+    first, so one waits for the other. The interleaving is forced: the drainer pauses after
+    its health refresh until the upload has re-queued the wheel (at most 3 s), the upload
+    re-queues only after the drainer's health refresh (at most 3 s)."""
+    import threading
+
+    from app.db import repositories as repo
+    from app.services import forecasts as fsvc
+    from app.services import health
+
+    app.state.settings.forecast_on_upload = "deferred"
+    _upload(client, auth, *HISTORY[0], seed=0, day=1)
+    fsvc.wait_deferred()  # the wheel, its forecast and health exist; the queue is empty
+
+    gate, armed = threading.Event(), threading.Event()
+    drained_health, upload_queued = threading.Event(), threading.Event()
+    real_health, real_enqueue = health.refresh_health, repo.enqueue_refresh
+    drainer = []
+
+    def paused_health(session, wheel, s, **kw):  # the drainer's (imported at each drain)
+        row = real_health(session, wheel, s, **kw)
+        if armed.is_set() and threading.current_thread().name.startswith("wheelpoly-refresh"):
+            drainer.append(wheel.id)
+            drained_health.set()
+            upload_queued.wait(3.0)
+        return row
+
+    def late_enqueue(session, wheel_id):
+        if armed.is_set() and not threading.current_thread().name.startswith("wheelpoly-refresh"):
+            drained_health.wait(3.0)
+            real_enqueue(session, wheel_id)
+            upload_queued.set()
+            return
+        real_enqueue(session, wheel_id)
+
+    monkeypatch.setattr(health, "refresh_health", paused_health)
+    monkeypatch.setattr(repo, "enqueue_refresh", late_enqueue)
+    fsvc._deferred_pool().submit(gate.wait, 30.0)  # hold the drainer back
+    _upload(client, auth, *HISTORY[1], seed=1, day=2)  # queued; its drain waits at the gate
+    armed.set()
+    third = {}
+
+    def upload_third():
+        try:
+            third["body"] = _upload(client, auth, *HISTORY[2], seed=2, day=3)
+        except AssertionError as e:
+            third["error"] = str(e)
+
+    t = threading.Thread(target=upload_third)
+    t.start()
+    gate.set()  # the drainer refreshes the wheel while the third upload writes it
+    t.join(60.0)
+    assert not t.is_alive()
+    fsvc.wait_deferred()
+    assert "error" not in third, third.get("error")
+    assert drainer, "the drainer never refreshed the wheel while armed"
+    assert "deferred forecast refresh failed" not in caplog.text
+    # the third upload re-queued the wheel; its refresh ran after both: forecast from all three
+    fc = client.get(f"/api/v1/wheels/{WHEEL}/forecast", headers=auth("reader")).json()
+    assert fc["km_to_alarm"] == pytest.approx(_hand_km_to_alarm(), rel=0.10)
+    assert _reason(_health(client, auth), "forecast")["data"]["km_to_alarm"] == fc["km_to_alarm"]

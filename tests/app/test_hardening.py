@@ -317,6 +317,11 @@ def test_storage_cause_classifies_driver_errors():
     assert "53100" in storage_cause(wrapped(PgError("53100")))
     assert "25006" in storage_cause(wrapped(PgError("25006")))
     assert storage_cause(wrapped(PgError("23505"))) is None
+    # a deadlock or serialization failure: 503, send again at once (nothing was stored)
+    for code in ("40P01", "40001"):
+        p = unexpected_problem(wrapped(PgError(code)))
+        assert p.status == 503 and p.headers["Retry-After"] == "1" and code in p.detail
+    assert unexpected_problem(wrapped(PgError("23505"))).status == 500
 
 
 def _sqlite_db(tmp_path, db_url) -> Path:
@@ -478,18 +483,23 @@ def test_revoked_key_refused_by_every_worker_within_key_cache_s(settings, tmp_pa
                 reader = create_key(session, "reader")
             h = {"X-API-Key": reader}
             assert cb.get("/api/v1/wheels", headers=h).status_code == 200  # cached in B
+            # B cached the key during that request: its entry lives until t_cached + ttl at most
+            t_cached = time.monotonic()
             key_id = next(
                 k["id"]
                 for k in ca.get("/api/v1/keys", headers={"X-API-Key": admin}).json()
                 if k["role"] == "reader"
             )
-            t0 = time.monotonic()
             assert ca.delete(f"/api/v1/keys/{key_id}", headers={"X-API-Key": admin}).is_success
             assert ca.get("/api/v1/wheels", headers=h).status_code == 401  # A: at once
-            while cb.get("/api/v1/wheels", headers=h).status_code == 200:
-                assert time.monotonic() - t0 < 0.5 + 0.5, "B still admits the revoked key"
+            # B may admit the key only in requests that start while its cache entry lives;
+            # judged by when each request started, not by how long a loaded machine takes
+            while True:
+                started = time.monotonic()
+                if cb.get("/api/v1/wheels", headers=h).status_code == 401:
+                    break
+                assert started <= t_cached + 0.5, "B admitted the revoked key after key_cache_s"
                 time.sleep(0.02)
-            assert time.monotonic() - t0 <= 1.0
     finally:
         from tests.app.conftest import _empty_tables
 

@@ -282,9 +282,17 @@ def last_reprofiling_mileages(session: Session, wheel_ids) -> dict[int, float]:
     return out
 
 
-def wheels_by_ids(session: Session, wheel_ids) -> dict[int, Wheel]:
-    """Wheel id → wheel, for many wheels (one query per 2 000)."""
+def wheels_by_ids(session: Session, wheel_ids, *, for_write: bool = False) -> dict[int, Wheel]:
+    """Wheel id → wheel, for many wheels (one query per 2 000). *for_write*: as
+    :func:`wheels_for_write`, each row locked (``FOR UPDATE`` on PostgreSQL) in id order
+    and read after the lock, one query per chunk instead of one per wheel."""
+    lock = for_write and session.get_bind().dialect.name != "sqlite"
     out: dict[int, Wheel] = {}
-    for chunk in _chunks(wheel_ids):
-        out.update({w.id: w for w in session.scalars(select(Wheel).where(Wheel.id.in_(chunk)))})
+    for chunk in _chunks(sorted(set(wheel_ids)) if lock else wheel_ids):
+        stmt = select(Wheel).where(Wheel.id.in_(chunk))
+        if lock:  # rows are locked as the sorted scan returns them: in id order
+            stmt = (
+                stmt.order_by(Wheel.id).with_for_update().execution_options(populate_existing=True)
+            )
+        out.update({w.id: w for w in session.scalars(stmt)})
     return out
