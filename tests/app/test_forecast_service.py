@@ -73,7 +73,8 @@ def test_forecast_on_upload_and_watch_reason(app, client, auth, history):
     # the third); too few errors for a conformal band: the model band, said in the notes
     sh = doc["shapes"]
     assert sh["n_records_own"] == 1 and sh["band"]["source"] == "model"
-    assert set(sh["weights"]) <= {"physics", "rate", "rm_law", "linear_um"}  # no quadratic < 4
+    # no quadratic below 4 profiles
+    assert set(sh["weights"]) <= {"physics", "rate", "rm_law", "linear_um", "recent"}
     assert abs(sum(sh["weights"].values()) - 1.0) < 1e-5
     assert any(n.startswith("band: the model's own") for n in doc["notes"])
     # the health was refreshed after the forecast in the same upload; a later upload

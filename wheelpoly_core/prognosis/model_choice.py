@@ -6,8 +6,9 @@ Shapes (docs/decisions/prognosis_shapes.md)
 ``physics`` — every order at the calibrated physics rate m·g_n (linear in dB, the screening
 model or the wear loop times the wheel's multiplier, :mod:`~wheelpoly_core.prognosis.
 calibration`), and the fitted per-order shapes of :func:`~wheelpoly_core.prognosis.shapes.
-fit_order_shapes` (``rate``, ``quadratic``, ``rm_law``, ``linear_um``: own rate, acceleration
-or saturation, the study's α·β^x, linear growth in µm), each applied to the band orders that
+fit_order_shapes` (``rate``, ``quadratic``, ``rm_law``, ``linear_um``, ``recent``: own rate,
+acceleration or saturation, the study's α·β^x, linear growth in µm, the line through the last
+two profiles), each applied to the band orders that
 rise above the background (largest amplitude ≥ max(1 µm, 3 × the median), as the calibration's
 noise fit); the other orders keep the physics rate in every shape.  A forecast adds the
 shape's level change Δ_s(u) to the latest measured levels, so the order that dominates can
@@ -80,7 +81,8 @@ __all__ = [
 #: Every shape of a forecast, in the order of the record columns.
 SHAPES = ("physics", *FITTED_SHAPES)
 #: Prior weights π_s (module docstring).
-PRIOR = {"physics": 0.4, "rate": 0.15, "quadratic": 0.15, "rm_law": 0.15, "linear_um": 0.15}
+PRIOR = {"physics": 0.4, "rate": 0.15, "quadratic": 0.15, "rm_law": 0.15, "linear_um": 0.15,
+         "recent": 0.15}  # fmt: skip
 #: Most origins of the rolling held-out fits (bounds an upload's cost).
 MAX_ORIGINS = 6
 #: Most records a wheel keeps (the latest).

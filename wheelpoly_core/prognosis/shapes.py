@@ -19,6 +19,10 @@
              ln L = ln α + x ln β, weights L²)       ≤ 1 dB fall back to ``rate``
   linear_um  A = a + v·x, A = 10^{L/20} [µm rms]     20 log₁₀(A(x_K+u)/A(x_K)), A floored at
                                                      10⁻³ µm (decay flattens in dB)
+  recent     the line through the last two profiles  r_K·u, r_K = (L_K − L_{K−1}) /
+             (the depot's spreadsheet, per order;    (x_K − x_{K−1}); the earlier ones
+             profiles < 100 km apart are one         do not count (a group: the least-
+             group of repeat measurements)           squares line of the last two groups)
   ========== ======================================= ====================================
 
   Every exponent is capped so that no Δ overflows (levels are capped at 200 dB later).
@@ -39,12 +43,16 @@ __all__ = ["FITTED_SHAPES", "EmpiricalLaw", "fit_empirical_law", "fit_order_shap
 
 #: The fitted per-order shapes of :func:`fit_order_shapes` (the physics shape is the
 #: calibration's, :mod:`wheelpoly_core.prognosis.model_choice`).
-FITTED_SHAPES = ("rate", "quadratic", "rm_law", "linear_um")
-_MIN_POINTS = {"rate": 2, "quadratic": 3, "rm_law": 2, "linear_um": 2}
+FITTED_SHAPES = ("rate", "quadratic", "rm_law", "linear_um", "recent")
+_MIN_POINTS = {"rate": 2, "quadratic": 3, "rm_law": 2, "linear_um": 2, "recent": 2}
 #: Largest level change any fitted shape predicts [dB] (keeps absurd extrapolations finite).
 _MAX_DELTA_DB = 400.0
 _MIN_RM_LEVEL_DB = 1.0
 _MIN_AMPLITUDE_UM = 1e-3
+#: Profiles closer than this [km] are repeat measurements of one state for the ``recent``
+#: shape (one depot visit: a wheel measured again before it left; a high-speed set runs
+#: ~1 000–1 500 km a day, measuring intervals are 10 000–20 000 km).
+REPEAT_KM = 100.0
 
 
 @dataclass(frozen=True)
@@ -201,7 +209,27 @@ def fit_order_shapes(distance_km, level_db, shapes=FITTED_SHAPES):
                 return clip(20.0 * np.log10(a / now))
 
             out[name] = lin
+        elif name == "recent":
+            last2 = _last_two_groups(x)
+            if last2 is None:
+                continue
+            r_last = _line(x[last2], y[last2])[1]
+            out[name] = lambda u, r=r_last: clip(np.multiply.outer(np.asarray(u) / 1e3, r))
     return out
+
+
+def _last_two_groups(x_mm: np.ndarray) -> np.ndarray | None:
+    """Indices of the profiles of the last two measurement groups, or None when there is
+    one group. A group is a run of profiles less than :data:`REPEAT_KM` apart: repeat
+    measurements of one state (a re-measured wheel the same day), whose level difference is
+    measurement noise, not growth — the line through two profiles 1 km apart would turn
+    0.5 dB of repeatability into 500 dB per 1 000 km."""
+    new_group = np.diff(x_mm) * 1e3 >= REPEAT_KM
+    starts = np.flatnonzero(new_group) + 1  # first profile of every group but the first
+    if starts.size == 0:
+        return None
+    first = 0 if starts.size == 1 else int(starts[-2])
+    return np.arange(first, x_mm.size)
 
 
 def _exact_quadratic(x: np.ndarray, y: np.ndarray):

@@ -56,6 +56,49 @@ def test_rm_law_is_alpha_beta_to_the_x():
     assert d == pytest.approx([4.5, 11.25], rel=1e-9)
 
 
+def test_recent_is_the_line_through_the_last_two_profiles():
+    """L = 5 + x + 0.5x²: the last two profiles (x = 2: 9 dB, x = 3: 12.5 dB) give 3.5 dB/Mm;
+    the earlier ones do not count (the least-squares line of all four has 2.5 dB/Mm)."""
+    lv = 5 + X + 0.5 * X**2
+    assert _delta("recent", X, lv, [0, 1, 2]) == pytest.approx([0, 3.5, 7.0], abs=1e-12)
+    assert _delta("rate", X, lv, [1]) == pytest.approx([2.5], abs=1e-12)
+
+
+def test_recent_takes_repeat_measurements_as_one_group():
+    """A re-measurement 1 km after the last profile (0.4 dB lower: repeatability) does not
+    make a slope of −400 dB per 1 000 km: the two are one group, and the line is the
+    least-squares line of the last two groups, by hand: points (2, 9), (3, 12.5), (3.001,
+    12.1) → slope 3.3 dB/Mm (to 1e-3)."""
+    x = np.array([0.0, 1.0, 2.0, 3.0, 3.001])
+    lv = np.array([5.0, 6.5, 9.0, 12.5, 12.1])
+    xs, ys = x[2:], lv[2:]
+    want = ((xs - xs.mean()) * (ys - ys.mean())).sum() / ((xs - xs.mean()) ** 2).sum()
+    assert want == pytest.approx(3.3, abs=2e-3)
+    assert _delta("recent", x, lv, [1]) == pytest.approx([want], rel=1e-12)
+    # one group only (each profile within 100 km of the one before): no recent shape
+    assert "recent" not in fit_order_shapes([0.0, 60.0, 150.0], np.ones((3, 1)), ["recent"])
+
+
+def test_recent_alone_crosses_where_the_last_two_points_baseline_does():
+    """One signal order: the level L_K + Δ_recent(u) reaches T where the baseline of
+    :func:`~wheelpoly_core.prognosis.baselines.last_two_points` (written independently, on
+    the band maximum) puts the crossing."""
+    from wheelpoly_core.prognosis import baselines
+    from wheelpoly_core.prognosis.model_choice import shape_deltas
+
+    km = np.array([0.0, 9_000.0, 21_000.0, 30_500.0])
+    lv = np.array([8.0, 11.0, 12.5, 16.0])  # dB re 1 µm rms
+    a = np.full((4, 21), 0.2)
+    a[:, 8] = math.sqrt(2) * 10 ** (lv / 20)
+    f = shape_deltas(km, a, np.zeros(21), shapes=("recent",))["recent"]
+    u = np.linspace(0.0, 200_000.0, 400_001)  # 0.5 km steps
+    band_max = (20 * np.log10(a[-1] / math.sqrt(2)) + f(u)).max(axis=1)
+    crossing = u[np.argmax(band_max >= 30.0)]
+    want = baselines.last_two_points(km, lv, 30.0, 200_000.0)
+    assert want == pytest.approx((30.0 - 16.0) / (3.5 / 9_500.0), rel=1e-12)  # by hand
+    assert crossing == pytest.approx(want, abs=0.5)
+
+
 def test_linear_um_is_a_straight_line_in_amplitude():
     """A = 2 + 3x µm rms: from x = 2 (A = 8), Δ(u) = 20·log10((8 + 3u)/8)."""
     lv = 20 * np.log10(2 + 3 * X[:3])
@@ -65,7 +108,7 @@ def test_linear_um_is_a_straight_line_in_amplitude():
 
 def test_absurd_extrapolations_stay_finite():
     lv = 1e3 * 1.9 ** np.arange(4)  # a thousand dB and growing
-    for s in ("rate", "quadratic", "rm_law", "linear_um"):
+    for s in ("rate", "quadratic", "rm_law", "linear_um", "recent"):
         d = _delta(s, X, lv, [0, 1e3, 1e6])
         assert np.all(np.isfinite(d)), s
 
@@ -106,7 +149,8 @@ def test_a_straight_line_in_db_keeps_physics_by_its_prior():
     g[8] = 3.0  # the physics rate itself (multiplier 1 before 3 profiles)
     w = choose_weights(skill_records(km, a, g)).weights
     assert max(w, key=w.get) == "physics"
-    assert w["physics"] == pytest.approx(0.4 / (0.4 + 0.15 + 0.15), rel=1e-6)
+    # physics, own rate, quadratic and the last two points' line fit it exactly
+    assert w["physics"] == pytest.approx(0.4 / (0.4 + 3 * 0.15), rel=1e-6)
 
 
 def test_order_switch_follows_the_faster_order():
