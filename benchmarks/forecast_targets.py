@@ -53,12 +53,18 @@ from wheelpoly_core.prognosis import synthetic as sy  # noqa: E402
 RISK = 0.05
 #: The service's default risk level (WHEELPOLY_FORECAST_RISK): the recommendation's extra row.
 SERVICE_RISK = 0.10
+#: Candidates measured alone as well (``--shapes NAME``, ``WHEELPOLY_FORECAST_SHAPES``): the
+#: evidence an operator's own backtest gives for choosing the shapes (the default weighs all).
+ONE_SHAPE = ("recent", "rm_law")
 NAMES = {
     "wheelpoly": "`wheelpoly` forecast (central crossing)",
     "wheelpoly_recommended": "`wheelpoly` recommended re-profiling (r = 5 %)",
     "service_recommended": "`wheelpoly` recommended re-profiling (r = 10 %, the default)",
     "physics_central": "`wheelpoly --physics-only` (no growth shapes), central crossing",
     "physics_recommended": "`wheelpoly --physics-only` recommended re-profiling (r = 5 %)",
+    "recent_central": "`wheelpoly --shapes recent` (the last two profiles per order), central",
+    "recent_recommended": "`wheelpoly --shapes recent` recommended re-profiling (r = 5 %)",
+    "rm_law_central": "`wheelpoly --shapes rm_law` (the study's law per order), central",
     "last_two_points": "line through the last two points",
     "least_squares_db": "least-squares line of the band maximum (dB vs km)",
     "exponential_um": "exponential fit of the amplitude (µm)",
@@ -123,6 +129,10 @@ def main() -> None:
             runs[label + "_physics"] = skill.backtest_histories(
                 hs, growth, truth=truth, limits=limits, risk=RISK, shapes=False, **split
             )
+            for shape in ONE_SHAPE:  # each candidate alone (--shapes NAME)
+                runs[f"{label}_{shape}"] = skill.backtest_histories(
+                    hs, growth, truth=truth, limits=limits, risk=RISK, shapes=(shape,), **split
+                )
         check = None
         if args.truth_check:
             past, past_truth = _folder(Path(tmp), args.per_family, args.seed, True)
@@ -159,6 +169,10 @@ def main() -> None:
         run.forecasters["physics_recommended"] = runs[lbl + "_physics"].forecasters[
             "wheelpoly_recommended"
         ]
+        for shape in ONE_SHAPE:
+            one_run = runs[f"{lbl}_{shape}"].forecasters
+            run.forecasters[f"{shape}_central"] = one_run["wheelpoly"]
+            run.forecasters[f"{shape}_recommended"] = one_run["wheelpoly_recommended"]
     n = len(hs)
     print(f"# forecast targets: {n} synthetic histories ({args.per_family} per family, seed "
           f"{args.seed}), alarm {limits.order_level_alarm_db:g} dB, horizon "
@@ -253,6 +267,18 @@ def main() -> None:
         f"{p3.n_beyond + p3.n_missed} (k = 3), {_pct(ba)} of {pa.n_beyond + pa.n_missed} "
         f"(all) — {ok(all(v is None or v >= 0.9 for v in (b3, ba)))}"
     )
+    for shape in ONE_SHAPE:  # the same targets for a candidate alone
+        c3, ca = k3.forecasters[f"{shape}_central"], al.forecasters[f"{shape}_central"]
+        q3, qa = k3.forecasters[f"{shape}_recommended"], al.forecasters[f"{shape}_recommended"]
+        print(
+            f"- with --shapes {shape}: median |error| {_km(c3.median_abs_error_km)} (k = 3, "
+            f"{ok(c3.median_abs_error_km < l3.median_abs_error_km)}) / "
+            f"{_km(ca.median_abs_error_km)} km (all, "
+            f"{ok(ca.median_abs_error_km <= la.median_abs_error_km)}); late > 20 % "
+            f"(r = 5 %) {_pct(q3.late_share)} / {_pct(qa.late_share)} "
+            f"({ok(max(q3.late_share, qa.late_share) <= 0.10)}); coverage {_pct(c3.coverage)} / "
+            f"{_pct(ca.coverage)} ({ok(min(c3.coverage, ca.coverage) >= 0.80)})"
+        )
     print(f"- one wheel's forecast warm ≤ 0.5 s: {w1:.3f} s wall, {c1:.3f} s CPU — {ok(c1 <= 0.5)}")
     print(f"- a fleet of 64 wheels ≤ 5 s: {w64:.2f} s wall, {c64:.2f} s CPU — {ok(c64 <= 5.0)}")
     if check:

@@ -20,12 +20,14 @@ import typer
 
 from app.cli._root import cli, fail, read_text_input
 from app.cli.forecast import (
+    SHAPES_HELP,
     GrowthCsvOption,
     HorizonKmOption,
     _growth,
     limits_from_settings,
     read_history,
     settings_risk,
+    shapes_option,
 )
 
 #: Date of the re-profiling of the synthetic wheels (their profiles' dates follow the mileage).
@@ -136,6 +138,8 @@ def _print_skill(doc: dict, where: str) -> None:
     print(f"backtest of {doc['n_wheels']} wheels in {where} ({what}; truth: "
           f"{doc['truth_source']}); distance to the {doc['threshold_db']:g} dB order-level "
           f"alarm, horizon {doc['horizon_km']:,.0f} km")  # fmt: skip
+    if doc.get("shapes"):
+        print(f"the product's growth shapes: {', '.join(doc['shapes'])}")
     print(
         "  forecaster              |err| median    90 %   err median  |err| %  late>20%"
         "  band cov.  'beyond' right  dominant  closer than 2 pts"
@@ -170,6 +174,7 @@ def _histories_backtest(directory: Path, *, growth, radius_m, hide_last, keep_fi
                         risk=None, shapes=True):  # fmt: skip
     from wheelpoly_core.errors import InvalidInput
     from wheelpoly_core.prognosis import skill
+    from wheelpoly_core.prognosis.model_choice import shape_set
 
     if not directory.is_dir():
         fail(f"--histories: not a directory: {directory}")
@@ -205,6 +210,7 @@ def _histories_backtest(directory: Path, *, growth, radius_m, hide_last, keep_fi
     except InvalidInput as exc:
         fail(exc.message)
     doc = result.to_dict(wheels=wheels)
+    doc["shapes"] = list(shape_set(shapes))  # the product's candidate shapes
     if as_json:
         print(json.dumps(doc, allow_nan=False))
         return
@@ -280,6 +286,10 @@ def backtest_cmd(
             "WHEELPOLY_FORECAST_RISK, 0.10).",
         ),
     ] = None,
+    shapes: Annotated[
+        str | None,
+        typer.Option("--shapes", help="--histories: " + SHAPES_HELP),
+    ] = None,
 ) -> None:
     """Backtest the forecast: by default on the synthetic demo fleet (generated in memory, no
     database: hide every wheel's last profile, forecast it from the earlier ones, report the
@@ -301,12 +311,12 @@ def backtest_cmd(
                             keep_first=keep_first, hide_after_km=hide_after_km,
                             truth_path=truth, horizon_km=horizon_km, wheels=wheels,
                             as_json=as_json, risk=risk,
-                            shapes=not physics_only)  # fmt: skip
+                            shapes=shapes_option(physics_only, shapes))  # fmt: skip
         return
     for opt, v in (("--hide-last", hide_last), ("--keep-first", keep_first),
                    ("--hide-after-km", hide_after_km), ("--truth", truth),
                    ("--radius-m", radius_m), ("--risk", risk),
-                   ("--physics-only", physics_only or None)):  # fmt: skip
+                   ("--physics-only", physics_only or None), ("--shapes", shapes)):  # fmt: skip
         if v is not None:
             fail(f"{opt}: only with --histories")
     _demo_backtest(seed, speed_kmh, growth_csv, horizon_km, wheels, as_json)

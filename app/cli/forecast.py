@@ -17,6 +17,29 @@ import typer
 
 from app.cli._root import cli, fail, read_input, read_text_input
 
+SHAPES_HELP = (
+    "Growth shapes the forecast may weigh, comma-separated (default all: physics, rate, "
+    "quadratic, rm_law, linear_um, recent), e.g. the set that won on your fleet's "
+    "`wheelpoly backtest --histories ... --shapes`."
+)
+
+
+def shapes_option(physics_only: bool, shapes: str | None):
+    """The ``shapes`` argument of the core from ``--physics-only`` / ``--shapes`` (exits with
+    a message naming the option for an unknown shape or both options)."""
+    from wheelpoly_core.errors import InvalidInput
+    from wheelpoly_core.prognosis.model_choice import shape_set
+
+    if shapes is None:
+        return not physics_only
+    if physics_only:
+        fail("give --physics-only or --shapes, not both")
+    try:
+        return shape_set(shapes)
+    except InvalidInput as exc:
+        fail(f"--shapes: {exc.problem}")
+
+
 #: ``--growth-csv`` and ``--horizon-km`` (``forecast`` and ``backtest``)
 GrowthCsvOption = Annotated[
     Path | None,
@@ -375,6 +398,10 @@ def forecast_cmd(
             "fitted growth shapes, no conformal band.",
         ),
     ] = False,
+    shapes: Annotated[
+        str | None,
+        typer.Option("--shapes", help=SHAPES_HELP),
+    ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the forecast as JSON.")] = False,
 ) -> None:
     """Forecast one wheel: predicted order levels vs distance, the distance and date of each
@@ -439,7 +466,7 @@ def forecast_cmd(
         result = run_forecast(
             history, growth, limits=limits, speed_kmh=v_max, km_per_day=km_per_day,
             horizon_km=horizon_km, mode=mode, prior=prior, axlebox=axlebox, risk=risk,
-            shapes=not physics_only,
+            shapes=shapes_option(physics_only, shapes),
         )  # fmt: skip
     except InvalidInput as exc:
         fail(exc.message)

@@ -168,6 +168,12 @@ class Settings(BaseSettings):
         "quantile band and the recommended re-profiling its early end (the mileage at which "
         "the alarm is reached earlier with probability r); docs/decisions/prognosis_shapes.md.",
     )
+    forecast_shapes: str = Field(
+        "all",
+        description="Growth shapes a forecast may weigh, comma-separated (physics, rate, "
+        "quadratic, rm_law, linear_um, recent; default all): e.g. the set that won on the "
+        "fleet's own `wheelpoly backtest --histories ... --shapes` (uploads and jobs).",
+    )
     forecast_workers: int = Field(
         2, ge=1, le=32, description="Threads of the in-process forecast runner."
     )
@@ -280,6 +286,18 @@ class Settings(BaseSettings):
         ge=0,
         description="How far in the future measured_at / done_at may lie (clock skew) [s].",
     )
+
+    @field_validator("forecast_shapes")
+    @classmethod
+    def _known_shapes(cls, v: str) -> str:
+        from wheelpoly_core.errors import InvalidInput
+        from wheelpoly_core.prognosis.model_choice import shape_set
+
+        try:
+            shape_set(v)
+        except InvalidInput as exc:
+            raise ValueError(exc.problem) from None
+        return v
 
     @field_validator("trusted_proxies")
     @classmethod

@@ -76,7 +76,9 @@ def group_wheels(wheels: list[Any], mode: str) -> list[list[Any]]:
     return [groups[k] for k in sorted(groups, key=lambda k: (k[0], k[1], k[2] or 0))]
 
 
-def forecast_group(items: list[tuple], limits, options: dict[str, Any], pool=None) -> list[tuple]:
+def forecast_group(
+    items: list[tuple], limits, options: dict[str, Any], pool=None, candidates=None
+) -> list[tuple]:
     """Forecast the wheels of one group (pure; runs on a worker).
 
     *items*: ``(inputs, growth, calibration[, own records, fleet records])`` per wheel
@@ -84,6 +86,7 @@ def forecast_group(items: list[tuple], limits, options: dict[str, Any], pool=Non
     weighs the growth shapes and takes the conformal band, as the upload refresh does; the
     fleet records may be given as the ``(start, stop)`` of the wheel's own rows in *pool*,
     the job's pooled records, :func:`app.services.forecasts.fleet_pool`);
+    *candidates*: the shapes the forecasts may weigh (``settings.forecast_shapes``);
     returns ``(wheel_id, doc, error)`` per wheel — one wheel's failure does not fail its
     group.
     """
@@ -97,7 +100,8 @@ def forecast_group(items: list[tuple], limits, options: dict[str, Any], pool=Non
                 if isinstance(fleet, tuple):  # the wheel's span in the job's pool
                     fleet = fsvc.records_without(pool, fleet)
                 shapes = fsvc.shape_plan_for(inputs, growth, limits.band, cal, (),
-                                             own=own, fleet=fleet)  # fmt: skip
+                                             own=own, fleet=fleet,
+                                             candidates=candidates)  # fmt: skip
             doc = fsvc.compute(inputs, growth, cal, limits, shapes=shapes, **options)
             out.append((inputs.wheel_id, doc, None))
         except Exception as exc:  # recorded per wheel
@@ -379,7 +383,8 @@ def run_forecast_job(
                      own_recs[inp.wheel_id], spans[inp.wheel_id])
                     for inp in group
                 ]  # fmt: skip
-                f = executor.submit(forecast_group, payload, limits, options, pool_arg)
+                f = executor.submit(forecast_group, payload, limits, options, pool_arg,
+                                    settings.forecast_shapes)  # fmt: skip
             futures[f] = [inp.wheel_id for inp in group]
         with factory() as s:
             waiting = {f for f in futures if not isinstance(futures[f], _Records)}

@@ -485,13 +485,15 @@ def fleet_prior_for(
 
 
 def shape_plan_for(
-    inputs: WheelInputs, growth: np.ndarray, band, calibration, rows, *, own=None, fleet=None
-):
+    inputs: WheelInputs, growth: np.ndarray, band, calibration, rows, *, own=None, fleet=None,
+    candidates=None,
+):  # fmt: skip
     """The wheel's :class:`~wheelpoly_core.prognosis.model_choice.ShapePlan`: its held-out
     errors from its stored profiles (*own*, computed unless given), pooled with the records
     stored with its trainset's other forecasts (*rows*: ``repo.stored_own_fits``, the ``skill``
-    of each own fit; or *fleet*, the pooled records, when given)."""
-    from wheelpoly_core.prognosis.model_choice import SkillRecords, plan_shapes
+    of each own fit; or *fleet*, the pooled records, when given); *candidates* the shapes it
+    may weigh (``settings.forecast_shapes``; default all)."""
+    from wheelpoly_core.prognosis.model_choice import SkillRecords, plan_shapes, shape_set
 
     g = np.asarray(growth, dtype=float)[band[0] - 1 : band[1]]
     if fleet is None:
@@ -501,7 +503,7 @@ def shape_plan_for(
         )
     return plan_shapes(
         inputs.mileage_km, inputs.band_amplitude_um, g, calibration.multiplier,
-        prior=calibration.prior, own=own, fleet=fleet,
+        prior=calibration.prior, own=own, fleet=fleet, candidates=shape_set(candidates),
     )  # fmt: skip
 
 
@@ -803,7 +805,7 @@ def refresh_forecast(
         rows = repo.stored_own_fits(session, [wheel.trainset])
         prior = fleet_prior_for(session, [wheel.trainset], {wheel.id: fit}, rows=rows)
         cal = calibration_for(fit, prior)
-        plan = shape_plan_for(inputs, g, limits.band, cal, rows)
+        plan = shape_plan_for(inputs, g, limits.band, cal, rows, candidates=s.forecast_shapes)
         doc = compute(
             inputs, g, cal, limits,
             speed_kmh=config.max_speed_kmh, km_per_day=s.forecast_km_per_day,

@@ -79,6 +79,28 @@ def test_fleet_job_completes_with_one_result_per_wheel(app, client, auth, fleet)
     assert sides[:32] == ["L"] * 32
 
 
+def test_job_forecasts_weigh_only_the_configured_shapes(app, client, auth, fleet):
+    """``forecast_shapes = "recent"`` reaches the job's workers: the adopted forecast of a
+    wheel with a history weighs the last two profiles' line alone (the default weighs more)."""
+    h = auth("planner")
+    key = next(k for k in fleet if k.endswith("/L"))
+    url = f"/api/v1/wheels/{key.replace('/', '.')}/forecast"
+    body = BODY | {"trainset": None, "wheels": [key]}
+
+    def adopted_weights():
+        r = client.post("/api/v1/forecasts", json=body, headers=h)
+        assert r.status_code == 202, r.text
+        done, _ = _wait(client, auth("reader"), r.headers["Location"])
+        assert done["status"] == "succeeded", done
+        doc = client.get(url, headers=h).json()
+        assert doc["job_id"] == done["id"]
+        return doc["shapes"]["weights"]
+
+    assert len([v for v in adopted_weights().values() if v > 0]) > 1
+    app.state.settings.forecast_shapes = "recent"
+    assert adopted_weights() == {"recent": 1.0}
+
+
 @pytest.mark.parametrize(
     ("patch", "field"),
     [

@@ -235,3 +235,25 @@ def test_upload_and_deferred_refresh_of_one_wheel_take_turns(
     fc = client.get(f"/api/v1/wheels/{WHEEL}/forecast", headers=auth("reader")).json()
     assert fc["km_to_alarm"] == pytest.approx(_hand_km_to_alarm(), rel=0.10)
     assert _reason(_health(client, auth), "forecast")["data"]["km_to_alarm"] == fc["km_to_alarm"]
+
+
+def test_forecast_shapes_setting_restricts_the_upload_refresh(app, client, auth, monkeypatch):
+    """``WHEELPOLY_FORECAST_SHAPES=recent``: the stored forecast weighs the line through the
+    last two profiles alone, and its central crossing is where that line (order 20, the only
+    signal order) reaches the alarm, by hand: 20·log10(12.5/10)/10 000 km from 18.9 dB."""
+    from pydantic import ValidationError
+
+    from app.core.config import Settings
+
+    app.state.settings.forecast_shapes = "recent"
+    for i, (d, a) in enumerate(HISTORY):
+        _upload(client, auth, d, a, seed=i, day=i + 1)
+    fc = client.get(f"/api/v1/wheels/{WHEEL}/forecast", headers=auth("reader")).json()
+    assert fc["shapes"]["weights"] == {"recent": 1.0}
+    lv = [level_db(a) for _, a in HISTORY]
+    by_hand = (30.0 - lv[-1]) / ((lv[-1] - lv[-2]) / 10_000.0)
+    assert fc["km_to_alarm"] == pytest.approx(by_hand, rel=0.10)  # the noisy samples' spread
+    monkeypatch.setenv("WHEELPOLY_FORECAST_SHAPES", "recent,sawtooth")
+    with pytest.raises(ValidationError, match="forecast_shapes") as e:
+        Settings()
+    assert "unknown growth shape(s) 'sawtooth'" in str(e.value)

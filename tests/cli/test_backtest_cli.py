@@ -10,6 +10,7 @@ import pytest
 from typer.testing import CliRunner
 
 from app.cli import cli
+from wheelpoly_core.prognosis.model_choice import SHAPES
 
 runner = CliRunner()
 
@@ -62,11 +63,36 @@ def test_backtest_histories_json_equals_the_library(folder):
         hs, np.full(40, 0.1), keep_first=3, truth=read_truth(out / "truth.json", 30.0),
         limits=limits, risk=settings_risk(),
     ).to_dict()  # fmt: skip
+    assert doc.pop("shapes") == list(SHAPES)  # every shape by default
     assert doc == json.loads(json.dumps(lib))
     assert doc["truth_source"] == "law" and doc["split"] == {"keep_first": 3}
     assert doc["band"] == [0.1, 0.9]  # the service's default risk level, as forecast uses
     assert set(doc["forecasters"]) >= {"wheelpoly", "last_two_points", "least_squares_db",
                                        "exponential_um"}  # fmt: skip
+
+
+def test_backtest_shapes_restricts_the_candidates_as_the_library_does(folder):
+    """``--shapes recent,rm_law``: the same result as the library with those candidates, not
+    the default's; every wheel's weights within the set."""
+    from app.cli.backtest import read_truth
+    from app.cli.forecast import limits_from_settings, read_history, settings_risk
+    from wheelpoly_core.prognosis import skill
+
+    out, growth = folder
+    args = ("backtest", "--histories", out, "--growth-csv", growth, "--keep-first", 4,
+            "--truth", out / "truth.json", "--json", "--wheels")  # fmt: skip
+    res = run(*args, "--shapes", "rm_law, recent")
+    assert res.exit_code == 0, res.output
+    doc = json.loads(res.stdout)
+    assert doc.pop("shapes") == ["rm_law", "recent"]  # in the records' order
+    hs = [read_history(p, None) for p in sorted(out.glob("*.csv"))]
+    kw = dict(keep_first=4, truth=read_truth(out / "truth.json", 30.0),
+              limits=limits_from_settings(), risk=settings_risk())  # fmt: skip
+    lib = skill.backtest_histories(hs, np.full(40, 0.1), shapes=("recent", "rm_law"), **kw)
+    assert doc == json.loads(json.dumps(lib.to_dict()))
+    default = json.loads(run(*args).stdout)
+    assert default["forecasters"]["wheelpoly"] != doc["forecasters"]["wheelpoly"]
+    assert doc["forecasters"]["last_two_points"] == default["forecasters"]["last_two_points"]
 
 
 def test_backtest_histories_text_default_hides_the_last(folder):
@@ -96,6 +122,13 @@ def test_one_line_errors(folder, tmp_path):
     _one_line(run("backtest", "--histories", out, "--growth-csv", growth, "--seed", 1), "--seed")
     _one_line(run("backtest", "--hide-last", 1), "--hide-last: only with --histories")
     _one_line(run("backtest", "--risk", 0.1), "--risk: only with --histories")
+    _one_line(run("backtest", "--shapes", "recent"), "--shapes: only with --histories")
+    _one_line(run("backtest", "--histories", out, "--growth-csv", growth, "--shapes", "sawtooth"),
+              "--shapes: unknown growth shape(s) 'sawtooth'")  # fmt: skip
+    _one_line(run("backtest", "--histories", out, "--growth-csv", growth, "--shapes", "recent",
+                  "--physics-only"), "--physics-only or --shapes, not both")  # fmt: skip
+    _one_line(run("backtest", "--histories", out, "--growth-csv", growth, "--shapes", ","),
+              "--shapes: no growth shape given")  # fmt: skip
     _one_line(run("backtest", "--histories", out, "--growth-csv", growth, "--risk", 0.7),
               "--risk: must be within (0, 0.5)")  # fmt: skip
     _one_line(run("backtest", "--histories", out, "--growth-csv", growth, "--hide-last", 1,

@@ -124,6 +124,39 @@ def test_forecast_table_and_single_profile(tmp_path):
     assert c["source"] == "default" and c["multiplier"] == 1.0 and c["n_profiles"] == 0
 
 
+def test_forecast_shapes_option(tmp_path):
+    """``--shapes rm_law``: the wheel's weights are the RM law alone and the forecast the
+    library's with that candidate; bad names are one line."""
+    from app.cli.forecast import limits_from_settings, read_history, run_forecast
+
+    hist, growth = write_history(tmp_path)
+    args = ("forecast", "--history", hist, "--speed-kmh", 300, "--radius-m", R,
+            "--growth-csv", growth, "--json")  # fmt: skip
+    res = run(*args, "--shapes", "rm_law")
+    assert res.exit_code == 0, res.output
+    doc = json.loads(res.stdout)
+    assert doc["shapes"]["weights"] == {"rm_law": 1.0}
+    g = np.zeros(40)
+    for n, v in GROWTH.items():
+        g[n - 1] = v
+    lib = run_forecast(
+        read_history(hist, R), g, limits=limits_from_settings(), speed_kmh=300.0,
+        km_per_day=1500.0, horizon_km=200_000.0, mode="screening", shapes=("rm_law",),
+    ).to_dict()  # fmt: skip
+    assert doc["recommended_reprofiling_central_km"] == pytest.approx(
+        lib["recommended_reprofiling_central_km"], rel=1e-9
+    )
+    rate = json.loads(run(*args, "--shapes", "rate").stdout)
+    assert rate["shapes"]["weights"] == {"rate": 1.0}
+    # the default weighs more than one shape (not the RM law's weights alone)
+    default = json.loads(run(*args).stdout)["shapes"]["weights"]
+    assert len([v for v in default.values() if v > 0]) > 1
+    bad = run(*args, "--shapes", "rm-law")
+    assert bad.exit_code != 0 and "--shapes: unknown growth shape(s) 'rm-law'" in bad.stderr
+    both = run(*args, "--shapes", "rate", "--physics-only")
+    assert both.exit_code != 0 and "not both" in both.stderr
+
+
 def test_forecast_with_a_fleet_prior_and_an_axlebox_line(tmp_path):
     """--fleet-prior MEAN,SD alone gives source fleet and m = MEAN; --axlebox SLOPE,ICPT
     puts the axle-box alarm where the band maximum reaches (50 − ICPT)/SLOPE dB."""

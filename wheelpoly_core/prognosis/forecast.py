@@ -511,7 +511,7 @@ def forecast_history(
     growth,
     *,
     calibration: Calibration | None = None,
-    shapes: bool = True,
+    shapes=True,
     fleet_records=None,
     own_records=None,
     **kwargs,
@@ -523,22 +523,25 @@ def forecast_history(
     are weighted by the wheel's held-out errors (*own_records*, computed from the history
     unless given) pooled with *fleet_records* (the other wheels' ``SkillRecords``, optional),
     and the band is their conformal band where there are enough; ``shapes=False`` is the
-    physics shape with the model band."""
+    physics shape with the model band; a list of shape names (or a comma-separated string,
+    :func:`~wheelpoly_core.prognosis.model_choice.shape_set`) restricts the candidates."""
     from wheelpoly_core.prognosis.history import band_amplitudes
-    from wheelpoly_core.prognosis.model_choice import plan_shapes
+    from wheelpoly_core.prognosis.model_choice import plan_shapes, shape_set
 
     if history.n_profiles == 0:
         raise InvalidParameter(f"wheel {history.key}: no profile to start from", field="profiles")
     when = history.measured_at[-1] if history.measured_at else None
     kwargs.setdefault("radius_m", history.radius_m)
     calibration = calibration or default_calibration()
-    if shapes:
+    candidates = shape_set(shapes)
+    if shapes is not False:
         band = (kwargs.get("limits") or Limits()).band
         orders = np.arange(int(band[0]), int(band[1]) + 1)
         g = growth_for(growth, orders, float(kwargs["radius_m"]))
         kwargs["shapes"] = plan_shapes(
             history.mileage_km, band_amplitudes(history, band), g, calibration.multiplier,
             prior=calibration.prior, own=own_records, fleet=fleet_records,
+            candidates=candidates,
         )  # fmt: skip
     return forecast_profile(
         start_profile(history.analyses[-1]),
@@ -557,7 +560,7 @@ def forecast_fleet(
     limits: Limits | None = None,
     axlebox=None,
     quantiles: tuple[float, float] | None = None,
-    shapes: bool = True,
+    shapes=True,
     **kwargs,
 ) -> tuple[dict[str, Forecast], Any]:
     """Calibrate a fleet (:func:`~wheelpoly_core.prognosis.calibration.calibrate_fleet`: own fits,
@@ -574,6 +577,9 @@ def forecast_fleet(
         One correlation for the fleet, or one per wheel.
     quantiles : (float, float), optional
         Band (default 5–95 %).
+    shapes : bool or sequence of str or str
+        As for :func:`forecast_history`: the growth shapes (default all), physics only
+        (``False``), or the candidates named.
     kwargs :
         ``speed_kmh``, ``km_per_day``, ``horizon_km``, ``n_points``, ``mode``,
         ``en15313_table`` as for :func:`forecast_profile`.
@@ -584,14 +590,15 @@ def forecast_fleet(
     """
     from wheelpoly_core.prognosis.calibration import DEFAULT_BAND, calibrate_fleet
     from wheelpoly_core.prognosis.history import band_amplitudes
-    from wheelpoly_core.prognosis.model_choice import SkillRecords, skill_records
+    from wheelpoly_core.prognosis.model_choice import SkillRecords, shape_set, skill_records
 
     limits = limits or Limits()
     hs = [h for h in histories if h.n_profiles > 0]
     cals, prior = calibrate_fleet(hs, growth, band=limits.band, quantiles=quantiles or DEFAULT_BAND)
     orders = np.arange(int(limits.band[0]), int(limits.band[1]) + 1)
     records = {}
-    if shapes:  # every wheel's held-out errors, pooled for the others (model_choice)
+    shape_set(shapes)  # an unknown name: refused before the fleet's work
+    if shapes is not False:  # every wheel's held-out errors, pooled for the others
         for h in hs:
             g = growth_for(growth, orders, h.radius_m)
             records[h.key] = skill_records(

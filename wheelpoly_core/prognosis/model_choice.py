@@ -74,6 +74,7 @@ __all__ = [
     "physics_only",
     "plan_shapes",
     "shape_deltas",
+    "shape_set",
     "signal_orders",
     "skill_records",
 ]
@@ -142,6 +143,36 @@ class SkillRecords:
         except (KeyError, TypeError, ValueError):
             return None
         return cls(h, e)
+
+
+def shape_set(spec) -> tuple[str, ...]:
+    """The candidate shapes a forecast may weigh, from *spec*: ``True`` (or ``None``, ``""``,
+    ``"all"``) every shape of :data:`SHAPES`; ``False`` physics only; a sequence of names or a
+    comma-separated string, some of :data:`SHAPES` (an operator's choice, e.g. from its own
+    fleet's backtest: ``wheelpoly backtest --shapes``).
+
+    Raises
+    ------
+    InvalidParameter
+        An unknown name (field ``shapes``), or an empty list.
+    """
+    from wheelpoly_core.errors import InvalidParameter
+
+    if spec is True or spec is None or (isinstance(spec, str) and spec.strip() in ("", "all")):
+        return SHAPES
+    if spec is False:
+        return ("physics",)
+    names = [n.strip() for n in spec.split(",")] if isinstance(spec, str) else list(spec)
+    names = [n for n in names if n]
+    bad = [n for n in names if n not in SHAPES]
+    if bad:
+        raise InvalidParameter(
+            f"unknown growth shape(s) {', '.join(map(repr, bad))}; known: {', '.join(SHAPES)}",
+            field="shapes",
+        )
+    if not names:
+        raise InvalidParameter("no growth shape given", field="shapes")
+    return tuple(s for s in SHAPES if s in names)  # in the records' order, once each
 
 
 def signal_orders(amplitude_um: np.ndarray) -> np.ndarray:
@@ -352,11 +383,13 @@ def plan_shapes(
     prior=None,
     own: SkillRecords | None = None,
     fleet: SkillRecords | None = None,
+    candidates: Sequence[str] = SHAPES,
 ) -> ShapePlan:
     """The :class:`ShapePlan` of a wheel from its band-order history (module docstring):
     its own records (computed unless given), the weights with the fleet's records, the shapes
     fitted on all K profiles (a shape needs one profile more than its fit does; with 1–2
-    profiles the physics alone)."""
+    profiles the physics alone). *candidates*: the shapes it may weigh (:func:`shape_set`);
+    when none of them can be fitted yet, the physics alone."""
     d = np.asarray(mileage_km, dtype=float)
     a = np.asarray(amplitude_um, dtype=float)
     g = np.asarray(growth_db_per_1000km, dtype=float)
@@ -364,8 +397,9 @@ def plan_shapes(
     if own is None:
         own = skill_records(d, a, g, prior=prior)
     fleet = fleet if fleet is not None else SkillRecords.empty()
-    available = ["physics"] + [s for s in FITTED_SHAPES if k > min_points(s)]
-    if k < 3:
+    available = [s for s in ("physics", *FITTED_SHAPES)
+                 if s in candidates and (s == "physics" or k > min_points(s))]  # fmt: skip
+    if k < 3 or not available:
         weights = physics_only(0, fleet.n)
         available = ["physics"]
     else:

@@ -331,7 +331,7 @@ def backtest_histories(
     horizon_km: float = 200_000.0,
     quantiles: tuple[float, float] = DEFAULT_BAND,
     risk: float | None = None,
-    shapes: bool = True,
+    shapes=True,
     min_shown: int = 2,
     forecaster: Callable | None = None,
 ) -> HistoryBacktest:

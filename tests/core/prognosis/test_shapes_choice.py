@@ -99,6 +99,36 @@ def test_recent_alone_crosses_where_the_last_two_points_baseline_does():
     assert crossing == pytest.approx(want, abs=0.5)
 
 
+def test_shape_set_names_the_candidates_or_refuses():
+    from wheelpoly_core.errors import InvalidParameter
+    from wheelpoly_core.prognosis.model_choice import shape_set
+
+    assert shape_set(True) == shape_set("all") == shape_set(None) == SHAPES
+    assert shape_set(False) == ("physics",)
+    assert shape_set(" recent ,physics") == ("physics", "recent")  # records' order, once
+    assert shape_set(["rm_law", "rm_law"]) == ("rm_law",)
+    for bad, text in (("sawtooth", "unknown growth shape(s) 'sawtooth'"), (",", "no growth")):
+        with pytest.raises(
+            InvalidParameter, match=text.replace("(", r"\(").replace(")", r"\)")
+        ) as e:
+            shape_set(bad)
+        assert e.value.field == "shapes"
+
+
+def test_candidates_restrict_the_weights():
+    """The RM-law history: with every shape the RM law wins (above); restricted to physics and
+    the own rate only those two get weight; restricted to the RM law alone it gets all of it;
+    with two profiles the physics alone whatever the candidates."""
+    km, a = _history_amplitudes(LAWS["rm_law"])
+    g = np.zeros(21)
+    g[8] = 1.0
+    two = plan_shapes(km, a, g, 1.0, candidates=("physics", "rate")).weights.weights
+    assert set(two) <= {"physics", "rate"} and sum(two.values()) == pytest.approx(1.0)
+    assert plan_shapes(km, a, g, 1.0, candidates=("rm_law",)).weights.weights == {"rm_law": 1.0}
+    short = plan_shapes(km[:2], a[:2], g, 1.0, candidates=("rm_law",))
+    assert short.weights.weights == {"physics": 1.0} and short.weights.source == "physics only"
+
+
 def test_linear_um_is_a_straight_line_in_amplitude():
     """A = 2 + 3x µm rms: from x = 2 (A = 8), Δ(u) = 20·log10((8 + 3u)/8)."""
     lv = 20 * np.log10(2 + 3 * X[:3])
