@@ -552,14 +552,15 @@ def fleet_pool(own: dict[int, Any], rows):
 
 
 def records_without(pool, span: tuple[int, int]):
-    """*pool* (:func:`fleet_pool`) without the rows *span*: one wheel's fleet records."""
-    from wheelpoly_core.prognosis.model_choice import SkillRecords
+    """*pool* (:func:`fleet_pool`) without the rows *span*: one wheel's fleet records, as the
+    forecast reads them (``SkillRecords.thinned``: at most ``MAX_FLEET_RECORDS`` of them,
+    picked here without copying the rest, so a wheel's cost does not grow with the fleet)."""
+    from wheelpoly_core.prognosis.model_choice import SkillRecords, thin_positions
 
     a, b = span
-    return SkillRecords(
-        np.concatenate([pool.horizon_km[:a], pool.horizon_km[b:]]),
-        np.concatenate([pool.error_db[:a], pool.error_db[b:]]),
-    )
+    pos = thin_positions(pool.n - (b - a))
+    idx = np.where(pos < a, pos, pos + (b - a))  # positions in the pool without the span
+    return SkillRecords(pool.horizon_km[idx], pool.error_db[idx])
 
 
 def own_fit_doc(fit, skill) -> dict | None:

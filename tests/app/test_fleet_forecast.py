@@ -252,6 +252,16 @@ def test_each_wheels_span_cut_from_the_pool_is_its_fleet_records_bit_for_bit():
         assert got.error_db.shape == want.error_db.shape
         assert got.horizon_km.tobytes() == want.horizon_km.tobytes()
         assert got.error_db.tobytes() == want.error_db.tobytes()
+    # a pool beyond MAX_FLEET_RECORDS: each wheel reads the same even sample of the others'
+    # records as the forecast would take from its full fleet records (``thinned``)
+    big = {100 + i: recs(40) for i in range(60)}  # 2 400 records
+    reference = fsvc.fleet_records(big, rows)
+    pool, spans = fsvc.fleet_pool(big, rows)
+    for wid in (100, 131, 159):
+        got, want = fsvc.records_without(pool, spans[wid]), reference(wid).thinned()
+        assert want.n == 2_000 and reference(wid).n == 2_400 - 40 + 4 + 2 + 6
+        assert got.horizon_km.tobytes() == want.horizon_km.tobytes()
+        assert got.error_db.tobytes() == want.error_db.tobytes()
     # nothing to pool: every wheel gets the empty records
     pool, spans = fsvc.fleet_pool({5: SkillRecords.empty()}, [])
     got = fsvc.records_without(pool, spans[5])

@@ -64,6 +64,7 @@ from wheelpoly_core.prognosis.conformal import scale
 from wheelpoly_core.prognosis.shapes import FITTED_SHAPES, fit_order_shapes, min_points
 
 __all__ = [
+    "MAX_FLEET_RECORDS",
     "MAX_ORIGINS",
     "PRIOR",
     "SHAPES",
@@ -77,6 +78,7 @@ __all__ = [
     "shape_set",
     "signal_orders",
     "skill_records",
+    "thin_positions",
 ]
 
 #: Every shape of a forecast, in the order of the record columns.
@@ -88,6 +90,13 @@ PRIOR = {"physics": 0.4, "rate": 0.15, "quadratic": 0.15, "rm_law": 0.15, "linea
 MAX_ORIGINS = 6
 #: Most records a wheel keeps (the latest).
 MAX_RECORDS = 40
+#: Most fleet records one forecast reads (:meth:`SkillRecords.thinned`): the fleet acts as
+#: n₀ = 10 pseudo-records of its mean squared error in the weights, and as calibration scores
+#: of the conformal band, whose 90 % quantile from n scores covers to ±√(0.9·0.1/n) — ±0.7 %
+#: at 2 000, well inside the ±4 % the backtest shows between two seeds. Without a bound each
+#: wheel of a 64 000-wheel job would read every other wheel's records (≈ 1 M rows), a cost
+#: growing with the fleet squared.
+MAX_FLEET_RECORDS = 2_000
 _FLEET_PSEUDO_RECORDS = 10
 _EPS_DB2 = 0.05**2
 _MIN_SIGNAL_UM = 1.0
@@ -120,6 +129,16 @@ class SkillRecords:
         return cls(np.concatenate([r.horizon_km for r in rs]),
                    np.vstack([r.error_db for r in rs]))  # fmt: skip
 
+    def thinned(self, limit: int = MAX_FLEET_RECORDS) -> SkillRecords:
+        """At most *limit* of the records, evenly spread over them in their order (rows
+        ⌊i·(n − 1)/(limit − 1)⌉, i = 0 … limit − 1; all of them when n ≤ limit):
+        deterministic, so a job and an upload refresh that pool the same records in the
+        same order read the same sample (:func:`thin_positions`)."""
+        if self.n <= limit:
+            return self
+        keep = thin_positions(self.n, limit)
+        return SkillRecords(self.horizon_km[keep], self.error_db[keep])
+
     def to_dict(self) -> dict[str, Any]:
         """JSON (NaN as None), as stored with a wheel's own fit."""
         return {
@@ -143,6 +162,13 @@ class SkillRecords:
         except (KeyError, TypeError, ValueError):
             return None
         return cls(h, e)
+
+
+def thin_positions(n: int, limit: int = MAX_FLEET_RECORDS) -> np.ndarray:
+    """Positions of :meth:`SkillRecords.thinned`'s sample of *n* rows (all when n ≤ limit)."""
+    if n <= limit:
+        return np.arange(n)
+    return np.rint(np.linspace(0.0, n - 1.0, int(limit))).astype(np.int64)
 
 
 def shape_set(spec) -> tuple[str, ...]:
@@ -396,7 +422,7 @@ def plan_shapes(
     k = d.size
     if own is None:
         own = skill_records(d, a, g, prior=prior)
-    fleet = fleet if fleet is not None else SkillRecords.empty()
+    fleet = fleet.thinned() if fleet is not None else SkillRecords.empty()
     available = [s for s in ("physics", *FITTED_SHAPES)
                  if s in candidates and (s == "physics" or k > min_points(s))]  # fmt: skip
     if k < 3 or not available:

@@ -129,6 +129,31 @@ def test_candidates_restrict_the_weights():
     assert short.weights.weights == {"physics": 1.0} and short.weights.source == "physics only"
 
 
+def test_thinned_fleet_records_are_an_even_sample_that_keeps_the_band():
+    """A fleet pool of 100 000 records is read as 2 000 evenly spread ones (first and last
+    kept, no row twice, order kept); small pools are read whole. The 90 % conformal quantile
+    of the sample covers the whole pool's scores to within 3 binomial standard deviations of
+    2 000 draws (±3·√(0.9·0.1/2000) = ±2.0 %)."""
+    from wheelpoly_core.prognosis.model_choice import MAX_FLEET_RECORDS, thin_positions
+
+    rng = np.random.default_rng(11)
+    n = 100_000
+    h = rng.uniform(1e3, 6e4, n)
+    e = rng.standard_t(4, size=(n, len(SHAPES)))  # heavy tails: the quantile matters
+    rec = SkillRecords(h, e)
+    thin = rec.thinned()
+    pos = thin_positions(n)
+    assert thin.n == MAX_FLEET_RECORDS == pos.size
+    assert pos[0] == 0 and pos[-1] == n - 1 and np.all(np.diff(pos) > 0)
+    assert thin.error_db.tobytes() == e[pos].tobytes()
+    small = SkillRecords(h[:50], e[:50])
+    assert small.thinned() is small
+    scores = np.abs(e[:, 0]) / conformal.scale(h)
+    q = conformal.conformal_quantile(scores[pos], 0.90)
+    coverage = float(np.mean(scores <= q))
+    assert abs(coverage - 0.90) <= 3 * math.sqrt(0.9 * 0.1 / MAX_FLEET_RECORDS)
+
+
 def test_linear_um_is_a_straight_line_in_amplitude():
     """A = 2 + 3x µm rms: from x = 2 (A = 8), Δ(u) = 20·log10((8 + 3u)/8)."""
     lv = 20 * np.log10(2 + 3 * X[:3])
