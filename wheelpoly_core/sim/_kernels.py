@@ -14,8 +14,11 @@ engineering. Int. J. Numer. Meth. Engng 39, 4199-4214]:
 the mode-shape matrix at the pads (:func:`_pads_general`) or, when the pads lie on the rail's
 half-bay grid, through the exact pad-harmonic fold (:func:`_pads_folded`), slab modes,
 nonlinear Hertz contact at the moving wheels
-(rail shapes at the wheel evaluated by the Chebyshev recurrence
-sin((k+1)θ) = 2 cos θ sin(kθ) − sin((k−1)θ)), and the linear vehicle.
+(in :func:`run` the rail shapes at the wheels c sin((k+1)θ_j) and c cos((k+1)θ_j) are
+advanced each step by the exact rotation of the wheels' travel, independently per mode, and
+re-seeded directly every ``SEED_STEPS`` steps; a single call of :func:`accelerations`
+evaluates them by the Chebyshev recurrence sin((k+1)θ) = 2 cos θ sin(kθ) − sin((k−1)θ)),
+and the linear vehicle.
 ``integrate.py`` holds a plain-numpy transcription of the same step (test reference).
 
 The lateral model's pieces (``creep_forces``, ``lateral_contact``, ``vehicle_lateral``) live
@@ -33,6 +36,7 @@ import numpy as np
 __all__ = ["accelerations", "creep_forces", "rigid_track_lateral_rhs", "run"]
 
 _JIT = {"cache": True, "fastmath": True, "nogil": True}
+SEED_STEPS = 1024  # steps between direct evaluations of the shapes at the wheels (``run``)
 
 
 # --------------------------------------------------------------------------------------
@@ -899,107 +903,48 @@ def _rail_sums4(X, V, K, r, zw_buf, a1, x0, shift, out):
 
 
 @nb.njit(**_JIT)
-def accelerations(
-    X, V, t, A, P, zr, zw_buf, rd, hd,
-    K, kqq, kww, kqw, cq, shape_scale, a1,
-    zp, php, pseg, kp, cp, n_seg, ns, slab_w2, slab_c,
-    n_fold, fdiag, fold_j, fold_sign, t_odd, t_even,
-    nv, inv_mass, kc, fg, bc,
-    c_h, wheel_x0, speed, radius, rough, theta0, irr, irr_dx,
-    u_buf, f_buf, fv_buf,
-    lat_on, li, lf, k_lat_arr, k_tor_arr, tab, xi_st, lat_irr, ug_y, ug_x, ug_xm, ug_step,
-    ug_shape, ug_area, dhist, vl_minv, vl_k, vl_c, lat_res, lat_fl, lat_px, lat_py, lat_buf,
-    Pz, lat_br, lat_g,
-):  # fmt: skip
-    """A = f(X, V, t); also fills the contact forces P (8,), the rail deflections zr (8,),
-    the rail shapes at the wheels ``zw_buf`` (8, K), the wheel radius deviation r(θ) ``rd``
-    (8,) and the rail irregularity h(x) ``hd`` (8,) at the contacts.  With ``lat_on`` the
-    lateral model (``lateral_contact`` above) takes over the contact: Pz
-    then holds the vertical forces on the wheels and ``lat_res`` the per-wheel results."""
-    slab0 = 4 * K
-    veh0 = slab0 + n_seg * ns
-    # (the loops run over views of the blocks of X, V, A: indices from 0 let the compiler
-    # vectorise them)
-    o1 = 2 * K
+def _chebyshev_shapes(X, K, shape_scale, a1, wheel_x0, shift, zw_buf, zr):
+    """zw_buf[j, k] = c sin((k + 1) a1 x_j) and zr[j] = Σ_k zw_buf[j, k] q_k (rail j mod 2) at
+    x_j = wheel_x0[j] + shift, by 8 interleaved Chebyshev recurrences held in registers
+    (wheels 0, 2, 4, 6 on rail 0; 1, 3, 5, 7 on rail 1); c = ``shape_scale``."""
     xq0 = X[:K]
-    xq1 = X[o1 : o1 + K]
-    aq0 = A[:K]
-    aq1 = A[o1 : o1 + K]
-    # rail internal forces
-    for r in range(2):
-        oq = 2 * K * r
-        ow = oq + K
-        xq = X[oq : oq + K]
-        xw = X[ow : ow + K]
-        vq = V[oq : oq + K]
-        aq = A[oq : oq + K]
-        aw = A[ow : ow + K]
-        for k in range(K):
-            q = xq[k]
-            w = xw[k]
-            aq[k] = -kqq[k] * q + kqw[k] * w - cq[k] * vq[k]
-            aw[k] = -kww[k] * w + kqw[k] * q
-    # slab internal forces
-    xs = X[slab0:veh0]
-    vs = V[slab0:veh0]
-    a_s = A[slab0:veh0]
-    for g in range(n_seg):
-        for n in range(ns):
-            i = g * ns + n
-            a_s[i] = -slab_w2[n] * xs[i] - slab_c[n] * vs[i]
-    if n_fold > 0:
-        _pads_folded(X, V, A, K, fdiag, fold_j, fold_sign, t_odd, t_even, php, pseg, kp, cp,
-                     n_seg, ns, slab0, f_buf)  # fmt: skip
-    else:
-        _pads_general(X, V, A, K, zp, php, pseg, kp, cp, ns, slab0, u_buf)
-    # vehicle linear forces fg − [K C]·[x; v] (``fv_buf``: nv forces, then [x; v])
-    xv = fv_buf[nv:]
-    xveh = X[veh0 : veh0 + nv]
-    vveh = V[veh0 : veh0 + nv]
-    for i in range(nv):
-        xv[i] = xveh[i]
-        xv[nv + i] = vveh[i]
-    _vehicle_forces(kc, xv, fg, fv_buf)
-    # contact: rail shapes at the 8 wheels by 8 interleaved Chebyshev recurrences held in
-    # registers (wheels 0, 2, 4, 6 on rail 0; 1, 3, 5, 7 on rail 1)
-    n_r = rough.shape[1]
-    n_h = irr.shape[1]
-    th0 = a1 * (wheel_x0[0] + speed * t)
+    xq1 = X[2 * K : 3 * K]
+    th0 = a1 * (wheel_x0[0] + shift)
     c0 = 2.0 * math.cos(th0)
     s0 = math.sin(th0)
     p0 = 0.0
     za0 = 0.0
-    th1 = a1 * (wheel_x0[1] + speed * t)
+    th1 = a1 * (wheel_x0[1] + shift)
     c1 = 2.0 * math.cos(th1)
     s1 = math.sin(th1)
     p1 = 0.0
     za1 = 0.0
-    th2 = a1 * (wheel_x0[2] + speed * t)
+    th2 = a1 * (wheel_x0[2] + shift)
     c2 = 2.0 * math.cos(th2)
     s2 = math.sin(th2)
     p2 = 0.0
     za2 = 0.0
-    th3 = a1 * (wheel_x0[3] + speed * t)
+    th3 = a1 * (wheel_x0[3] + shift)
     c3 = 2.0 * math.cos(th3)
     s3 = math.sin(th3)
     p3 = 0.0
     za3 = 0.0
-    th4 = a1 * (wheel_x0[4] + speed * t)
+    th4 = a1 * (wheel_x0[4] + shift)
     c4 = 2.0 * math.cos(th4)
     s4 = math.sin(th4)
     p4 = 0.0
     za4 = 0.0
-    th5 = a1 * (wheel_x0[5] + speed * t)
+    th5 = a1 * (wheel_x0[5] + shift)
     c5 = 2.0 * math.cos(th5)
     s5 = math.sin(th5)
     p5 = 0.0
     za5 = 0.0
-    th6 = a1 * (wheel_x0[6] + speed * t)
+    th6 = a1 * (wheel_x0[6] + shift)
     c6 = 2.0 * math.cos(th6)
     s6 = math.sin(th6)
     p6 = 0.0
     za6 = 0.0
-    th7 = a1 * (wheel_x0[7] + speed * t)
+    th7 = a1 * (wheel_x0[7] + shift)
     c7 = 2.0 * math.cos(th7)
     s7 = math.sin(th7)
     p7 = 0.0
@@ -1063,6 +1008,153 @@ def accelerations(
     zr[5] = za5
     zr[6] = za6
     zr[7] = za7
+
+
+@nb.njit(**_JIT)
+def _seed_shapes(K, shape_scale, a1, wheel_x0, shift, zs, zc):
+    """zs[j, k] = c sin((k + 1) θ_j), zc[j, k] = c cos((k + 1) θ_j), θ_j = a1 (wheel_x0[j] +
+    shift), evaluated directly (the seeds of :func:`_rotate_shapes`)."""
+    for j in range(8):
+        th = a1 * (wheel_x0[j] + shift)
+        rs = zs[j]
+        rc = zc[j]
+        for k in range(K):
+            ang = (k + 1) * th
+            rs[k] = shape_scale * math.sin(ang)
+            rc[k] = shape_scale * math.cos(ang)
+
+
+@nb.njit(**_JIT)
+def _rotate_shapes(X, K, zs, zc, rot_c, rot_s, zr):
+    """Advance the shapes at the wheels by one step of the wheels' travel Δx = v Δt:
+    with δ = a1 Δx, rot_c[k] = cos((k + 1) δ), rot_s[k] = sin((k + 1) δ),
+
+        sin((k + 1)(θ + δ)) = sin((k + 1)θ) rot_c[k] + cos((k + 1)θ) rot_s[k]
+        cos((k + 1)(θ + δ)) = cos((k + 1)θ) rot_c[k] − sin((k + 1)θ) rot_s[k]
+
+    — independent across the modes k (one vectorisable pass per wheel, no recurrence over
+    k) — and zr[j] = Σ_k zs[j, k] q_k (rail j mod 2) in the same pass."""
+    xq0 = X[:K]
+    xq1 = X[2 * K : 3 * K]
+    for j in range(8):
+        q = xq0 if j % 2 == 0 else xq1
+        rs = zs[j]
+        rc = zc[j]
+        acc = 0.0
+        for k in range(K):
+            sv = rs[k]
+            cv = rc[k]
+            sn = sv * rot_c[k] + cv * rot_s[k]
+            rc[k] = cv * rot_c[k] - sv * rot_s[k]
+            rs[k] = sn
+            acc += sn * q[k]
+        zr[j] = acc
+
+
+@nb.njit(**_JIT)
+def _deflections(X, K, zs, zr):
+    """zr[j] = Σ_k zs[j, k] q_k (rail j mod 2)."""
+    for j in range(8):
+        oq = 2 * K * (j % 2)
+        q = X[oq : oq + K]
+        rs = zs[j]
+        acc = 0.0
+        for k in range(K):
+            acc += rs[k] * q[k]
+        zr[j] = acc
+
+
+@nb.njit(**_JIT)
+def _rail_sums_given(X, V, K, zs, zc, out):
+    """For the 8 wheels: out[0, j] = Σ_k zs[j, k] q̇_k, out[1, j], out[2, j] = Σ_k zc[j, k]
+    (w_k, ẇ_k) on rail j mod 2 (the shapes of :func:`_rotate_shapes`: c sin, c cos)."""
+    for j in range(8):
+        oq = 2 * K * (j % 2)
+        vq = V[oq : oq + K]
+        xw = X[oq + K : oq + 2 * K]
+        vw = V[oq + K : oq + 2 * K]
+        rs = zs[j]
+        rc = zc[j]
+        a = 0.0
+        b = 0.0
+        c = 0.0
+        for k in range(K):
+            a += rs[k] * vq[k]
+            b += rc[k] * xw[k]
+            c += rc[k] * vw[k]
+        out[0, j] = a
+        out[1, j] = b
+        out[2, j] = c
+
+
+@nb.njit(**_JIT)
+def accelerations(
+    X, V, t, A, P, zr, zw_buf, rd, hd,
+    K, kqq, kww, kqw, cq, shape_scale, a1,
+    zp, php, pseg, kp, cp, n_seg, ns, slab_w2, slab_c,
+    n_fold, fdiag, fold_j, fold_sign, t_odd, t_even,
+    nv, inv_mass, kc, fg, bc,
+    c_h, wheel_x0, speed, radius, rough, theta0, irr, irr_dx,
+    u_buf, f_buf, fv_buf,
+    lat_on, li, lf, k_lat_arr, k_tor_arr, tab, xi_st, lat_irr, ug_y, ug_x, ug_xm, ug_step,
+    ug_shape, ug_area, dhist, vl_minv, vl_k, vl_c, lat_res, lat_fl, lat_px, lat_py, lat_buf,
+    Pz, lat_br, lat_g, shapes_given,
+):  # fmt: skip
+    """A = f(X, V, t); also fills the contact forces P (8,), the rail deflections zr (8,),
+    the rail shapes at the wheels ``zw_buf`` (8, K), the wheel radius deviation r(θ) ``rd``
+    (8,) and the rail irregularity h(x) ``hd`` (8,) at the contacts.  With ``lat_on`` the
+    lateral model (``lateral_contact`` above) takes over the contact: Pz
+    then holds the vertical forces on the wheels and ``lat_res`` the per-wheel results.
+    With ``shapes_given`` the caller has already filled ``zw_buf`` with the shapes at the
+    wheels' positions at t and ``zr`` with the rail deflections under them
+    (:func:`_rotate_shapes` in :func:`run`); else they are evaluated here by the Chebyshev
+    recurrence."""
+    slab0 = 4 * K
+    veh0 = slab0 + n_seg * ns
+    # (the loops run over views of the blocks of X, V, A: indices from 0 let the compiler
+    # vectorise them)
+    o1 = 2 * K
+    aq0 = A[:K]
+    aq1 = A[o1 : o1 + K]
+    # rail internal forces
+    for r in range(2):
+        oq = 2 * K * r
+        ow = oq + K
+        xq = X[oq : oq + K]
+        xw = X[ow : ow + K]
+        vq = V[oq : oq + K]
+        aq = A[oq : oq + K]
+        aw = A[ow : ow + K]
+        for k in range(K):
+            q = xq[k]
+            w = xw[k]
+            aq[k] = -kqq[k] * q + kqw[k] * w - cq[k] * vq[k]
+            aw[k] = -kww[k] * w + kqw[k] * q
+    # slab internal forces
+    xs = X[slab0:veh0]
+    vs = V[slab0:veh0]
+    a_s = A[slab0:veh0]
+    for g in range(n_seg):
+        for n in range(ns):
+            i = g * ns + n
+            a_s[i] = -slab_w2[n] * xs[i] - slab_c[n] * vs[i]
+    if n_fold > 0:
+        _pads_folded(X, V, A, K, fdiag, fold_j, fold_sign, t_odd, t_even, php, pseg, kp, cp,
+                     n_seg, ns, slab0, f_buf)  # fmt: skip
+    else:
+        _pads_general(X, V, A, K, zp, php, pseg, kp, cp, ns, slab0, u_buf)
+    # vehicle linear forces fg − [K C]·[x; v] (``fv_buf``: nv forces, then [x; v])
+    xv = fv_buf[nv:]
+    xveh = X[veh0 : veh0 + nv]
+    vveh = V[veh0 : veh0 + nv]
+    for i in range(nv):
+        xv[i] = xveh[i]
+        xv[nv + i] = vveh[i]
+    _vehicle_forces(kc, xv, fg, fv_buf)
+    n_r = rough.shape[1]
+    n_h = irr.shape[1]
+    if not shapes_given:
+        _chebyshev_shapes(X, K, shape_scale, a1, wheel_x0, speed * t, zw_buf, zr)
     if lat_on:
         lateral_contact(
             X, V, t, P, Pz, zr, zw_buf, rd, hd, fv_buf, lat_res,
@@ -1172,6 +1264,19 @@ def run(
     Pz = np.zeros(8)
     lat_g = np.zeros((8, 8))
     o_buf = np.zeros((3, 8))
+    # the shapes at the wheels, c sin((k + 1)θ_j) (``zw_buf``) and c cos((k + 1)θ_j) (``zc``),
+    # advanced step by step by the exact rotation of the wheels' travel (_rotate_shapes),
+    # re-seeded directly every SEED_STEPS steps (the rotation's round-off grows with the
+    # steps: ~1e-13 of c after SEED_STEPS)
+    zc = np.zeros((8, K))
+    dth = a1 * speed * dt
+    rot_c = np.empty(K)
+    rot_s = np.empty(K)
+    for k in range(K):
+        rot_c[k] = math.cos((k + 1) * dth)
+        rot_s[k] = math.sin((k + 1) * dth)
+    _seed_shapes(K, shape_scale, a1, wheel_x0, 0.0, zw_buf, zc)
+    _deflections(X, K, zw_buf, zr)
     accelerations(
         X, V, 0.0, A, P, zr, zw_buf, rd, hd, K, kqq, kww, kqw, cq, shape_scale, a1,
         zp, php, pseg, kp, cp, n_seg, ns, slab_w2, slab_c,
@@ -1180,7 +1285,7 @@ def run(
         c_h, wheel_x0, speed, radius, rough, theta0, irr, irr_dx, u_buf, f_buf, fv_buf,
         lat_on, li, lf, k_lat_arr, k_tor_arr, tab, xi_st, lat_irr, ug_y, ug_x, ug_xm, ug_step,
         ug_shape, ug_area, dhist, vl_minv, vl_k, vl_c, lat_res, lat_fl, lat_px, lat_py, lat_buf,
-        Pz, br, lat_g,
+        Pz, br, lat_g, True,
     )  # fmt: skip
     if lat_on:
         for j in range(8):
@@ -1231,13 +1336,14 @@ def run(
                 out_irr[i_out, j] = hd[j]
             # the rail's material velocity and cross-section rotation under the wheels: one
             # pass per rail over its modes, its four wheels interleaved
-            for r in range(2):
-                _rail_sums4(X, V, K, r, zw_buf, a1, wheel_x0, speed * t, o_buf)
+            # (the cosines are those of zc: c cos((k + 1)θ_j), hence rot_scale / c)
+            _rail_sums_given(X, V, K, zw_buf, zc, o_buf)
+            rs_c = rot_scale / shape_scale
             for j in range(8):
                 out_relvel[i_out, j] -= o_buf[0, j]
                 # (not named psi: that is the integration parameter ψ of Zhai's method)
-                out_psi[i_out, j] = rot_scale * o_buf[1, j]
-                out_psirate[i_out, j] = rot_scale * o_buf[2, j]
+                out_psi[i_out, j] = rs_c * o_buf[1, j]
+                out_psirate[i_out, j] = rs_c * o_buf[2, j]
                 if lat_on:
                     for q in range(lat_hist.shape[0]):
                         lat_hist[q, i_out, j] = lat_res[q, j]
@@ -1254,6 +1360,11 @@ def run(
             X[i] += V[i] * dt + c_x1 * a_n - c_x2 * A_prev[i]
             V[i] += c_v1 * a_n - c_v2 * A_prev[i]
             A_prev[i] = a_n
+        if (step + 1) % SEED_STEPS == 0:
+            _seed_shapes(K, shape_scale, a1, wheel_x0, speed * ((step + 1) * dt), zw_buf, zc)
+            _deflections(X, K, zw_buf, zr)
+        else:
+            _rotate_shapes(X, K, zw_buf, zc, rot_c, rot_s, zr)
         accelerations(
             X, V, (step + 1) * dt, A, P, zr, zw_buf, rd, hd,
             K, kqq, kww, kqw, cq, shape_scale, a1,
@@ -1263,7 +1374,7 @@ def run(
             c_h, wheel_x0, speed, radius, rough, theta0, irr, irr_dx, u_buf, f_buf, fv_buf,
             lat_on, li, lf, k_lat_arr, k_tor_arr, tab, xi_st, lat_irr, ug_y, ug_x, ug_xm,
             ug_step, ug_shape, ug_area, dhist, vl_minv, vl_k, vl_c, lat_res, lat_fl, lat_px,
-            lat_py, lat_buf, Pz, br, lat_g,
+            lat_py, lat_buf, Pz, br, lat_g, True,
         )  # fmt: skip
         if lat_on:
             for j in range(8):
