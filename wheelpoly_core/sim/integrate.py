@@ -503,13 +503,84 @@ def static_equilibrium(system: CoupledSystem, t: float = 0.0, u0: np.ndarray | N
     return _static_solve(system, t, u0)[:2]
 
 
-_TRACK_FACTORS: dict[int, tuple] = {}  # id(TrackMatrices) → (its K's Cholesky factor,)
+_TRACK_FACTORS: dict[int, tuple] = {}  # id(TrackMatrices) → (its K's solver,)
+
+
+class _TrackSolver:
+    """K_t x = y and K_t u for the track's stiffness by its blocks: the two rails' blocks are
+    the same R (2K × 2K: modal stiffness + pads), uncoupled from each other, each coupled to
+    the slab (η) by the same B; so with the slab's Schur complement S = K_ηη − 2 Bᵀ R⁻¹ B
+
+        x_η = S⁻¹ (y_η − Bᵀ R⁻¹ (y₀ + y₁)),   x_r = R⁻¹ y_r − F x_η,   F = R⁻¹ B
+
+    — one Cholesky factor of R (the rails' two right-hand sides in one triangular solve) and
+    one of S, instead of the dense N × N factor (at the study's N = 1 364: a 15 MB factor
+    streamed twice per solve, against 2.8 MB here).  The same numbers to rounding (the dense
+    factorisation's own error, tested).  ``None`` (:meth:`build`) when K_t has not this
+    structure (a rigid slab: no slab block) or a block is not positive definite."""
+
+    def __init__(self, kt: np.ndarray, n_modes: int, r_fac, s_fac, f: np.ndarray):
+        self.kt, self.k2, self.r_fac, self.s_fac, self.f = kt, 2 * n_modes, r_fac, s_fac, f
+        self.r = np.ascontiguousarray(kt[: self.k2, : self.k2])
+        self.b = np.ascontiguousarray(kt[: self.k2, 2 * self.k2 :])
+        self.s0 = np.ascontiguousarray(kt[2 * self.k2 :, 2 * self.k2 :])
+
+    @classmethod
+    def build(cls, track: TrackMatrices):
+        import scipy.linalg
+
+        kt, k2 = track.K, 2 * track.n_modes
+        r0, r1, sl = slice(0, k2), slice(k2, 2 * k2), slice(2 * k2, None)
+        if kt.shape[0] == 2 * k2 or not (
+            np.array_equal(kt[r0, r0], kt[r1, r1])
+            and not np.any(kt[r0, r1])
+            and not np.any(kt[r1, r0])
+            and np.array_equal(kt[r0, sl], kt[r1, sl])
+        ):
+            return None
+        try:
+            r_fac = scipy.linalg.cho_factor(kt[r0, r0])
+            f = scipy.linalg.cho_solve(r_fac, kt[r0, sl])
+            s_fac = scipy.linalg.cho_factor(kt[sl, sl] - 2.0 * kt[r0, sl].T @ f)
+        except np.linalg.LinAlgError:
+            return None
+        return cls(kt, track.n_modes, r_fac, s_fac, f)
+
+    def solve(self, y: np.ndarray) -> np.ndarray:
+        """x = K_t⁻¹ y for y (n,) or (n, m)."""
+        import scipy.linalg
+
+        k2 = self.k2
+        y = np.asarray(y, dtype=float)
+        shape = y.shape
+        y2 = y.reshape(shape[0], -1)
+        m = y2.shape[1]
+        z = scipy.linalg.cho_solve(
+            self.r_fac, np.concatenate([y2[:k2], y2[k2 : 2 * k2]], axis=1), check_finite=False
+        )  # R⁻¹ [y₀ y₁]
+        z0, z1 = z[:, :m], z[:, m:]
+        xs = scipy.linalg.cho_solve(
+            self.s_fac, y2[2 * k2 :] - self.b.T @ (z0 + z1), check_finite=False
+        )
+        fx = self.f @ xs
+        return np.concatenate([z0 - fx, z1 - fx, xs], axis=0).reshape(shape)
+
+    def __matmul__(self, u: np.ndarray) -> np.ndarray:
+        """K_t u (u (n,)) by the blocks."""
+        k2 = self.k2
+        us = u[2 * k2 :]
+        ru = self.r @ np.stack([u[:k2], u[k2 : 2 * k2]], axis=1)
+        bu = self.b @ us
+        return np.concatenate(
+            [ru[:, 0] + bu, ru[:, 1] + bu, self.b.T @ (u[:k2] + u[k2 : 2 * k2]) + self.s0 @ us]
+        )
 
 
 def _track_factor(track: TrackMatrices):
-    """Cholesky factor of the track's stiffness K_t (positive definite: the rails rest on
-    the pads, the slab on its foundation), once per ``TrackMatrices`` object (forgotten
-    with it); None when K_t is not positive definite."""
+    """Solver of the track's stiffness K_t (positive definite: the rails rest on the pads, the
+    slab on its foundation), once per ``TrackMatrices`` object (forgotten with it):
+    :class:`_TrackSolver` by its blocks, else (another structure) a dense Cholesky factor
+    behind the same ``solve`` / ``@``; None when K_t is not positive definite."""
     import weakref
 
     import scipy.linalg
@@ -517,13 +588,31 @@ def _track_factor(track: TrackMatrices):
     key = id(track)
     hit = _TRACK_FACTORS.get(key)
     if hit is None:
-        try:
-            hit = (scipy.linalg.cho_factor(track.K),)
-        except np.linalg.LinAlgError:
-            hit = (None,)
+        solver = _TrackSolver.build(track)
+        if solver is None:
+            try:
+                solver = _DenseTrackSolver(track.K, scipy.linalg.cho_factor(track.K))
+            except np.linalg.LinAlgError:
+                solver = None
+        hit = (solver,)
         _TRACK_FACTORS[key] = hit
         weakref.finalize(track, _TRACK_FACTORS.pop, key, None)
     return hit[0]
+
+
+class _DenseTrackSolver:
+    """K_t x = y by a dense Cholesky factor, K_t u dense (any structure of K_t)."""
+
+    def __init__(self, kt: np.ndarray, fac):
+        self.kt, self.fac = kt, fac
+
+    def solve(self, y: np.ndarray) -> np.ndarray:
+        import scipy.linalg
+
+        return scipy.linalg.cho_solve(self.fac, y, check_finite=False)
+
+    def __matmul__(self, u: np.ndarray) -> np.ndarray:
+        return self.kt @ u
 
 
 class _StaticSolver:
@@ -541,12 +630,11 @@ class _StaticSolver:
     def __init__(self, system: CoupledSystem, g: np.ndarray, k0: np.ndarray, kt_factor):
         import scipy.linalg
 
-        self._cs = scipy.linalg.cho_solve
         nt = system.n_track
         self.nt, self.kt = nt, kt_factor
         self.gt, self.gv = g[:, :nt], g[:, nt:]
         self.k0 = k0
-        c = scipy.linalg.cho_solve(kt_factor, self.gt.T)  # (nt, 8)
+        c = kt_factor.solve(self.gt.T)  # (nt, 8)
         m = np.diag(1.0 / k0) + self.gt @ c
         self.c, self.m_fac = c, scipy.linalg.lu_factor(m)
         self.e = scipy.linalg.lu_solve(self.m_fac, np.diag(1.0 / k0), trans=0)
@@ -558,7 +646,7 @@ class _StaticSolver:
     def _att_solve(self, y):
         import scipy.linalg
 
-        z = self._cs(self.kt, y, check_finite=False)
+        z = self.kt.solve(y)
         return z - self.c @ scipy.linalg.lu_solve(self.m_fac, self.c.T @ y, check_finite=False)
 
     def solve(self, r):
@@ -575,10 +663,12 @@ class _StaticSolver:
 
 
 class _BlockDiagonal:
-    """``k @ u`` for k = diag(K_t, K_v) (the track's and the vehicle's stiffness)."""
+    """``k @ u`` for k = diag(K_t, K_v) (the track's and the vehicle's stiffness; ``kt`` a
+    matrix or the track's solver, whose ``@`` uses its blocks)."""
 
-    def __init__(self, kt: np.ndarray, kv: np.ndarray):
-        self.kt, self.kv, self.nt = kt, kv, kt.shape[0]
+    def __init__(self, kt, kv: np.ndarray):
+        self.kt, self.kv = kt, kv
+        self.nt = (kt.kt if isinstance(kt, (_TrackSolver, _DenseTrackSolver)) else kt).shape[0]
 
     def __matmul__(self, u: np.ndarray) -> np.ndarray:
         return np.concatenate([self.kt @ u[: self.nt], self.kv @ u[self.nt :]])
@@ -595,7 +685,7 @@ def _static_factor(system: CoupledSystem, g: np.ndarray):
     kt = _track_factor(system.track)
     if kt is not None:
         solve = _StaticSolver(system, g, k0, kt).solve
-        k = _BlockDiagonal(system.track.K, system.vehicle.K)  # K u without the dense N × N
+        k = _BlockDiagonal(kt, system.vehicle.K)  # K u by blocks, without the dense N × N
     else:
         k = system.stiffness()
         fac = scipy.linalg.cho_factor(k + g.T @ (k0[:, None] * g))

@@ -120,3 +120,34 @@ def test_block_solver_is_the_dense_solve_of_the_statics_matrix(rigid_slab, monke
     u_ref, p_ref = static_equilibrium(system, 0.0)
     assert np.max(np.abs(u - u_ref)) <= 1e-10 * np.max(np.abs(u_ref))
     np.testing.assert_allclose(p, p_ref, rtol=1e-10)
+
+
+@pytest.mark.parametrize("length", [36.54, 85.05])
+def test_track_block_solver_is_the_dense_cholesky_solve(length):
+    """The track's solver by its blocks (the two rails' equal blocks R, the slab's Schur
+    complement; ``integrate._TrackSolver``) against the dense Cholesky solve of K_t it
+    replaces, and its K_t u against the dense product, on random right-hand sides: rel 1e-13
+    (measured ~4e-16 at the study's 85.05 m, N = 1 364).  A rigid slab (no slab block) keeps
+    the dense factor."""
+    import scipy.linalg
+
+    from wheelpoly_core.sim import integrate
+
+    sc = Scenario().with_overrides({"track.rail_length": length, "numerics.end_margin": 4.0})
+    system = build_system(sc, speed_kmh=300.0, revolutions=1.0)
+    kt = system.track.K
+    solver = integrate._TrackSolver.build(system.track)
+    assert solver is not None
+    assert isinstance(integrate._track_factor(system.track), integrate._TrackSolver)
+    y = np.random.default_rng(3).normal(size=(kt.shape[0], 4))
+    ref = scipy.linalg.cho_solve(scipy.linalg.cho_factor(kt), y)
+    for got, want in ((solver.solve(y), ref), (solver.solve(y[:, 1]), ref[:, 1])):
+        assert np.max(np.abs(got - want)) <= 1e-13 * np.max(np.abs(want))
+    ku = kt @ y[:, 2]
+    assert np.max(np.abs(solver @ y[:, 2] - ku)) <= 1e-13 * np.max(np.abs(ku))
+    rigid = Scenario().with_overrides(
+        {"track.rail_length": length, "track.rigid_slab": True, "numerics.end_margin": 4.0}
+    )
+    rs = build_system(rigid, speed_kmh=300.0, revolutions=1.0)
+    assert integrate._TrackSolver.build(rs.track) is None
+    assert isinstance(integrate._track_factor(rs.track), integrate._DenseTrackSolver)
