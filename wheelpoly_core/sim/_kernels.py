@@ -764,13 +764,18 @@ def _pads_folded(X, V, A, K, fdiag, fold_j, fold_sign, t_odd, t_even, php, pseg,
     else:
         for j in range(m):
             hf[j] = 0.0
+    # the rail modal loads per harmonic first, D_j U_j − (Tᵀz)_j (into uf), then per mode
+    # (once per harmonic instead of once per mode that aliases to it)
+    for j in range(m):
+        uf0[j] = fdiag[j] * uf0[j] - hf[j]
+        uf1[j] = fdiag[j] * uf1[j] - hf[j]
     aq0 = A[:K]
     aq1 = A[o1 : o1 + K]
     for k in range(K):
         jk = fold_j[k]
         sg = fold_sign[k]
-        aq0[k] -= sg * (fdiag[jk] * uf0[jk] - hf[jk])
-        aq1[k] -= sg * (fdiag[jk] * uf1[jk] - hf[jk])
+        aq0[k] -= sg * uf0[jk]
+        aq1[k] -= sg * uf1[jk]
 
 
 @nb.njit(**_JIT)
