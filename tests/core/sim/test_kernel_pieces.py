@@ -5,7 +5,10 @@ even harmonics apart) and the slab's ΦᵀΦ term through the pad space; the veh
 the dense [K C]; the rail's velocity and cross-section rotation at the output samples run
 four interleaved recurrences per rail.  Each is compared here with the dense product it
 replaces (the previous formulation: B = TᵀΦ, ΦᵀΦ, the CSR rows, one recurrence per wheel)
-on random states, to 1e-12 of the largest entry (only the order of the sums differs)."""
+on random states, to 1e-12 of the largest entry (only the order of the sums differs).  The
+run's rail shapes at the wheels, advanced by the per-step rotation of the wheels' travel and
+re-seeded every SEED_STEPS steps, are compared with np.sin/np.cos, with the Chebyshev
+recurrence they replace, and (a whole run across the re-seeds) with the plain-numpy step."""
 
 from __future__ import annotations
 
