@@ -64,6 +64,7 @@ __all__ = [
     "shape_plan_for",
     "store_latest",
     "store_latest_many",
+    "stored_fleet",
     "summary",
 ]
 
@@ -462,18 +463,76 @@ def _fit_from_dict(d: dict | None):
         return None
 
 
+#: The stored own fits parsed (``WheelFit`` or None, the held-out ``SkillRecords`` or None)
+#: by a digest of their JSON text: each upload-time refresh pools its trainset's rows, of which
+#: one has changed since the previous refresh in the trainset; the others are not parsed again.
+_OWN_CACHE: OrderedDict[bytes, tuple] = OrderedDict()
+_OWN_CACHE_SIZE = 16_384
+_own_lock = threading.Lock()
+
+
+def _parsed_own_fit(d: dict | None) -> tuple:
+    """(WheelFit or None, SkillRecords or None) of a stored own-fit document, as
+    :func:`fleet_prior_for` and :func:`shape_plan_for` read it from the parsed JSON."""
+    from wheelpoly_core.prognosis.model_choice import SkillRecords
+
+    rec = SkillRecords.from_dict((d or {}).get("skill"))
+    if rec is not None:  # shared by later refreshes: read-only
+        rec.horizon_km.setflags(write=False)
+        rec.error_db.setflags(write=False)
+    return _fit_from_dict(d), rec
+
+
+def stored_fleet(session: Session, trainsets) -> list[tuple[int, Any, Any]]:
+    """(wheel id, stored own fit, stored held-out records) of every forecast row of
+    *trainsets*, in the order of ``repo.stored_own_fits``: the same values as parsing its
+    rows, from the stored JSON texts, each text parsed once per process (cache by digest)."""
+    import hashlib
+    import json
+
+    rows = repo.stored_own_fit_texts(session, trainsets)
+    out: list[tuple[int, Any, Any]] = []
+    todo: list[tuple[int, bytes, str]] = []
+    with _own_lock:
+        for i, (wid, text) in enumerate(rows):
+            if text is None:
+                out.append((wid, None, None))
+                continue
+            key = hashlib.blake2b(text.encode(), digest_size=20).digest()
+            hit = _OWN_CACHE.get(key)
+            if hit is None:
+                out.append((wid, None, None))
+                todo.append((i, key, text))
+            else:
+                _OWN_CACHE.move_to_end(key)
+                out.append((wid, *hit))
+    parsed = [(i, key, _parsed_own_fit(json.loads(text))) for i, key, text in todo]
+    with _own_lock:
+        for i, key, value in parsed:
+            out[i] = (out[i][0], *value)
+            _OWN_CACHE[key] = value
+            if len(_OWN_CACHE) > _OWN_CACHE_SIZE:
+                _OWN_CACHE.popitem(last=False)
+    return out
+
+
 def fleet_prior_for(
-    session: Session, trainsets, overrides: dict[int, Any] | None = None, *, rows=None
-):
+    session: Session, trainsets, overrides: dict[int, Any] | None = None, *, rows=None,
+    fits=None,
+):  # fmt: skip
     """The fleet prior of *trainsets* from the stored own fits of their wheels, with the
     fits in *overrides* (wheel id → WheelFit or None) replacing the stored ones; None with
-    fewer than 2 fits. (*rows*: ``repo.stored_own_fits`` of the trainsets, when read.)"""
+    fewer than 2 fits. (*rows*: ``repo.stored_own_fits`` of the trainsets, when read; or
+    *fits*: ``(wheel id, WheelFit or None)`` of :func:`stored_fleet`.)"""
     from wheelpoly_core.errors import WheelpolyError
     from wheelpoly_core.prognosis import calibration as cb
 
-    fits = {}
-    for wid, d in repo.stored_own_fits(session, trainsets) if rows is None else rows:
-        fits[wid] = _fit_from_dict(d)
+    if fits is not None:
+        fits = dict(fits)
+    else:
+        fits = {}
+        for wid, d in repo.stored_own_fits(session, trainsets) if rows is None else rows:
+            fits[wid] = _fit_from_dict(d)
     fits.update(overrides or {})
     usable = [f for f in fits.values() if f is not None]
     if len(usable) < 2:
@@ -505,6 +564,12 @@ def shape_plan_for(
         inputs.mileage_km, inputs.band_amplitude_um, g, calibration.multiplier,
         prior=calibration.prior, own=own, fleet=fleet, candidates=shape_set(candidates),
     )  # fmt: skip
+
+
+def _records_concat(records):
+    from wheelpoly_core.prognosis.model_choice import SkillRecords
+
+    return SkillRecords.concat(records)
 
 
 def own_records(inputs: WheelInputs, growth: np.ndarray, band, prior):
@@ -803,10 +868,15 @@ def refresh_forecast(
     try:
         g, note = growth_rates(config, inputs.radius_m)
         fit = own_fit(inputs, g, limits.band)
-        rows = repo.stored_own_fits(session, [wheel.trainset])
-        prior = fleet_prior_for(session, [wheel.trainset], {wheel.id: fit}, rows=rows)
+        stored = stored_fleet(session, [wheel.trainset])
+        prior = fleet_prior_for(
+            session, [wheel.trainset], {wheel.id: fit}, fits=[(w, f) for w, f, _ in stored]
+        )
         cal = calibration_for(fit, prior)
-        plan = shape_plan_for(inputs, g, limits.band, cal, rows, candidates=s.forecast_shapes)
+        fleet = _records_concat([r for w, _, r in stored if w != wheel.id])
+        plan = shape_plan_for(
+            inputs, g, limits.band, cal, (), fleet=fleet, candidates=s.forecast_shapes
+        )
         doc = compute(
             inputs, g, cal, limits,
             speed_kmh=config.max_speed_kmh, km_per_day=s.forecast_km_per_day,

@@ -68,7 +68,10 @@ References
 from __future__ import annotations
 
 import functools
+import hashlib
 import math
+import threading
+from collections import OrderedDict
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -171,6 +174,23 @@ class WheelFit:
         }
 
 
+#: Fits by a digest of their inputs (:func:`fit_wheel` is pure): a wheel's held-out records
+#: refit the prefixes of its history at every refresh (``model_choice.skill_records``), the
+#: same prefixes its previous refresh fitted. Bounded (≈ 0.4 kB an entry), per process.
+_FIT_CACHE: OrderedDict[bytes, WheelFit] = OrderedDict()
+_FIT_CACHE_SIZE = 32_768
+_fit_lock = threading.Lock()
+
+
+def _fit_key(d: np.ndarray, a: np.ndarray, g: np.ndarray, params: tuple) -> bytes:
+    h = hashlib.blake2b(digest_size=20)
+    for x in (d, a, g):
+        h.update(repr(x.shape).encode())
+        h.update(np.ascontiguousarray(x).tobytes())
+    h.update(repr(params).encode())
+    return h.digest()
+
+
 def fit_wheel(
     mileage_km: Sequence[float],
     amplitude_um: np.ndarray,
@@ -180,7 +200,9 @@ def fit_wheel(
     min_signal_um: float = 1.0,
     signal_ratio: float = 3.0,
 ) -> WheelFit:
-    """Weighted least-squares growth multiplier of one wheel (module docstring).
+    """Weighted least-squares growth multiplier of one wheel (module docstring); the fit of
+    the same inputs is kept (a digest of the arrays' bytes and the parameters; failures are
+    not kept) and returned again.
 
     Parameters
     ----------
@@ -206,9 +228,35 @@ def fit_wheel(
     InvalidParameter
         Shapes disagree, mileages not increasing, non-finite or negative values.
     """
-    d = np.asarray(mileage_km, dtype=float) / 1e3
+    d = np.asarray(mileage_km, dtype=float)
     a = np.asarray(amplitude_um, dtype=float)
     g = np.asarray(growth_db_per_1000km, dtype=float)
+    params = (int(min_profiles), float(min_signal_um), float(signal_ratio))
+    key = _fit_key(d, a, g, params)
+    with _fit_lock:
+        hit = _FIT_CACHE.get(key)
+        if hit is not None:
+            _FIT_CACHE.move_to_end(key)
+            return hit
+    fit = _fit_wheel(d, a, g, *params)
+    with _fit_lock:
+        _FIT_CACHE[key] = fit
+        if len(_FIT_CACHE) > _FIT_CACHE_SIZE:
+            _FIT_CACHE.popitem(last=False)
+    return fit
+
+
+def _fit_wheel(
+    mileage_km: np.ndarray,
+    amplitude_um: np.ndarray,
+    g: np.ndarray,
+    min_profiles: int,
+    min_signal_um: float,
+    signal_ratio: float,
+) -> WheelFit:
+    """:func:`fit_wheel`, computed."""
+    d = mileage_km / 1e3
+    a = amplitude_um
     if a.ndim != 2 or a.shape[0] != d.shape[0] or a.shape[1] != g.shape[0]:
         raise InvalidParameter(
             f"amplitude_um has shape {a.shape}; expected ({d.shape[0]}, {g.shape[0]})",

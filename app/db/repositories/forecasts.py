@@ -23,6 +23,7 @@ __all__ = [
     "pending_refreshes",
     "plan_page",
     "plan_source_rows",
+    "stored_own_fit_texts",
     "stored_own_fits",
     "update_forecasts",
 ]
@@ -108,6 +109,21 @@ def stored_own_fits(session: Session, trainsets) -> list[tuple[int, dict | None]
     return list(
         session.execute(
             select(WheelForecast.wheel_id, WheelForecast.own_fit).where(
+                WheelForecast.trainset.in_(sorted(set(trainsets)))
+            )
+        ).all()
+    )
+
+
+def stored_own_fit_texts(session: Session, trainsets) -> list[tuple[int, str | None]]:
+    """:func:`stored_own_fits` with each own fit as its stored JSON text, not parsed (the
+    same rows in the same statement shape; the upload-time refresh parses only the texts it
+    has not seen, ``app.services.forecasts``)."""
+    from sqlalchemy import Text, cast
+
+    return list(
+        session.execute(
+            select(WheelForecast.wheel_id, cast(WheelForecast.own_fit, Text)).where(
                 WheelForecast.trainset.in_(sorted(set(trainsets)))
             )
         ).all()

@@ -149,3 +149,45 @@ def test_stored_analysis_json_calibrates_like_the_analysis():
     assert cb.fit_history(stored, g) == cb.fit_history(h, g)
     np.testing.assert_array_equal(order_values(stored.analyses[0], "level_db"),
                                   h.analyses[0].orders.level_db)  # fmt: skip
+
+
+def test_a_kept_fit_is_the_fit_of_the_same_inputs_and_only_of_those(monkeypatch):
+    """The fit cache (an upload's held-out records refit the prefixes its previous refresh
+    fitted): a call with the same inputs returns the fit computed from them, equal to the
+    uncached computation; other inputs (one amplitude, the growth, a parameter, the same
+    numbers in another shape) are fitted anew; failures are not kept; the cache is bounded."""
+    monkeypatch.setattr(cb, "_FIT_CACHE", type(cb._FIT_CACHE)())
+    monkeypatch.setattr(cb, "_FIT_CACHE_SIZE", 3)
+    a = synthetic_history(np.random.default_rng(7), 1.4, MILEAGES)
+    d = list(MILEAGES)
+    ref = cb._fit_wheel(np.array(d), a.copy(), GROWTH.copy(), cb.MIN_PROFILES, 1.0, 3.0)
+    first = cb.fit_wheel(d, a, GROWTH)
+    assert first == ref
+    assert cb.fit_wheel(np.array(d), a.copy(), list(GROWTH)) is first  # same numbers: kept
+    assert len(cb._FIT_CACHE) == 1
+    b = a.copy()
+    b[-1, 9] *= 1.5
+    others = [
+        (d, b, GROWTH, {}),
+        (d, a, GROWTH * 1.1, {}),
+        (d, a, GROWTH, {"signal_ratio": 2.0}),
+    ]
+    for dd, aa, gg, kw in others:
+        got = cb.fit_wheel(dd, aa, gg, **kw)
+        want = cb._fit_wheel(
+            np.asarray(dd, float), np.asarray(aa, float), np.asarray(gg, float),
+            cb.MIN_PROFILES, 1.0, kw.get("signal_ratio", 3.0),
+        )  # fmt: skip
+        assert got == want and got != first
+    assert len(cb._FIT_CACHE) == 3  # bounded: the oldest (first) went
+    assert cb.fit_wheel(d, a, GROWTH) == ref
+    with pytest.raises(InsufficientData):
+        cb.fit_wheel(d[:2], a[:2], GROWTH)
+    with pytest.raises(Exception, match="shape"):  # (K, J) read as another shape
+        cb.fit_wheel(d, a.reshape(a.shape[1], a.shape[0]), GROWTH)
+    assert len(cb._FIT_CACHE) == 3
+    # prefixes of a history, as the held-out records fit them: each its own fit
+    for t in range(3, len(d) + 1):
+        assert cb.fit_wheel(d[:t], a[:t], GROWTH) == cb._fit_wheel(
+            np.array(d[:t]), a[:t].copy(), GROWTH, cb.MIN_PROFILES, 1.0, 3.0
+        )
