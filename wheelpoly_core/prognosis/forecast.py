@@ -341,11 +341,15 @@ def forecast_profile(
         return lambda d: (lm.level0[band_idx] + lm.offsets(d, which)[:, band_idx]).max(axis=1)
 
     basis: list = []  # one OorBasis for the three scenarios, made on first use
+    oor_funs: dict = {}  # one function per scenario: its grid values, kept, serve the
+    # crossing search and the trajectory (they were computed twice, the largest products)
 
     def oor(which):
         if not basis:
             basis.append(oor_basis(start))
-        return oor_function(start, lm, which, grid, basis[0])
+        if which not in oor_funs:
+            oor_funs[which] = oor_function(start, lm, which, grid, basis[0])
+        return oor_funs[which]
 
     start_day = _as_date(start_date)
 

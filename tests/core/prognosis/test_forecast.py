@@ -361,3 +361,39 @@ def test_a_finely_sampled_profile_is_evaluated_on_a_subset_with_the_same_crossin
     rate = M * RATE / 1e3
     oor = 20 * math.log10(0.5e3 / (2 * A0)) / rate
     assert f.threshold("en15313_oor").distance_km == pytest.approx(oor, abs=0.5)
+
+
+def test_the_oor_grid_values_are_computed_once_per_scenario_and_unchanged(monkeypatch):
+    """The predicted profiles' OOR on the trajectory grid serves the crossing search and the
+    trajectory (issue 17: it was computed twice per scenario): three grid products, not six,
+    and the same forecast, bit for bit, as with nothing kept (each call of an OOR function
+    computed anew, the formulation before), with and without an uncertainty band."""
+    import wheelpoly_core.prognosis.forecast as fmod
+
+    n_points = 41
+    grid_products = []
+    real_matmul = trajectory._unthreaded_matmul
+
+    def counting(a, b):
+        grid_products.append(a.shape[0] == n_points)
+        return real_matmul(a, b)
+
+    monkeypatch.setattr(trajectory, "_unthreaded_matmul", counting)
+    real_oor = fmod.oor_function
+    cals = (calibration(), calibration(low=1.2, high=1.9, noise_um=0.3, noise_db=0.4))
+    for cal in cals:
+        kw = dict(calibration=cal, speed_kmh=300.0, n_points=n_points, horizon_km=300_000.0)
+        grid_products.clear()
+        new = fc.forecast_profile(start(), growth(), **kw)
+        assert sum(grid_products) == 3
+        assert new.threshold("en15313_oor").distance_km is not None
+        monkeypatch.setattr(fmod, "oor_function", lambda s, lm, w, grid, basis: real_oor(
+            s, lm, w, None, basis))  # fmt: skip
+        grid_products.clear()
+        old = fc.forecast_profile(start(), growth(), **kw)
+        monkeypatch.setattr(fmod, "oor_function", real_oor)
+        assert sum(grid_products) == 6
+        assert new.to_dict() == old.to_dict()
+        for name in ("oor_mm", "oor_low_mm", "oor_high_mm"):
+            a, b = getattr(new.trajectory, name), getattr(old.trajectory, name)
+            assert a.tobytes() == b.tobytes()
