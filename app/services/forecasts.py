@@ -771,10 +771,16 @@ def store_latest(
         stored = session.get(Profile, row.profile_id)
         if stored is not None and stored.withdrawn_at is None and stored.wheel_id == wheel_id:
             return None
+    from sqlalchemy.orm.attributes import set_committed_value
+
+    from app.db.json_codec import encode
+
     values = dict(
         trainset=trainset, mode=mode, job_id=job_id, profile_id=pid, own_fit=own,
-        result=doc, updated_at=utcnow(), **summary(doc),
+        result=encode(doc), updated_at=utcnow(), **summary(doc),
     )  # fmt: skip
+    # (the document JSON-encoded by orjson, written as is: the same values read back, as the
+    # fleet job writes them; the row object holds the document itself again after the flush)
     if mode != "screening" and row is not None:
         values.pop("own_fit")  # the fleet prior pools screening fits: keep the stored one
     if row is None:  # (a concurrent writer's insert is updated instead)
@@ -783,6 +789,7 @@ def store_latest(
         for k, v in values.items():
             setattr(row, k, v)
     session.flush()
+    set_committed_value(row, "result", doc)
     return row
 
 

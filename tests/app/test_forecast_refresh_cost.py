@@ -126,7 +126,10 @@ def test_kept_stored_fits_give_the_forecasts_of_the_parsed_rows(app, client, aut
                 row = fsvc.refresh_forecast(session, w, s)
                 assert row is not None
                 session.commit()
+                assert type(row.result) is dict  # the document, not its encoded text
+                session.expunge_all()  # read back: the orjson text parses to the same values
                 got = fsvc.latest_forecast(session, w.id)
+                assert got is not row and got.result == row.result
                 assert json.loads(json.dumps(got.result)) == json.loads(json.dumps(want))
                 assert got.own_fit == want_own
                 assert got.result["shapes"]["n_records_fleet"] > 0  # pooled from the rows
