@@ -467,7 +467,7 @@ def _fit_from_dict(d: dict | None):
 #: by a digest of their JSON text: each upload-time refresh pools its trainset's rows, of which
 #: one has changed since the previous refresh in the trainset; the others are not parsed again.
 _OWN_CACHE: OrderedDict[bytes, tuple] = OrderedDict()
-_OWN_CACHE_SIZE = 16_384
+_OWN_CACHE_SIZE = 8_192  # ≈ 2.5 kB an entry (40 records × 6 shapes): ≤ 20 MB, 128 trainsets
 _own_lock = threading.Lock()
 
 
