@@ -69,7 +69,7 @@ def _old_refresh_doc(session, wheel, s):
     rows = repo.stored_own_fits(session, [wheel.trainset])
     prior = fsvc.fleet_prior_for(session, [wheel.trainset], {wheel.id: fit}, rows=rows)
     cal = fsvc.calibration_for(fit, prior)
-    plan = fsvc.shape_plan_for(inputs, g, limits.band, cal, rows)
+    plan = fsvc.shape_plan_for(inputs, g, limits.band, cal, rows, candidates=s.forecast_shapes)
     doc = fsvc.compute(
         inputs, g, cal, limits, speed_kmh=config.max_speed_kmh,
         km_per_day=s.forecast_km_per_day, horizon_km=s.forecast_horizon_km,
