@@ -171,7 +171,7 @@ def _print_skill(doc: dict, where: str) -> None:
 
 def _histories_backtest(directory: Path, *, growth, radius_m, hide_last, keep_first,
                         hide_after_km, truth_path, horizon_km, wheels, as_json,
-                        risk=None, shapes=True):  # fmt: skip
+                        risk=None, shapes=True, compare=False):  # fmt: skip
     from wheelpoly_core.errors import InvalidInput
     from wheelpoly_core.prognosis import skill
     from wheelpoly_core.prognosis.model_choice import shape_set
@@ -211,10 +211,41 @@ def _histories_backtest(directory: Path, *, growth, radius_m, hide_last, keep_fi
         fail(exc.message)
     doc = result.to_dict(wheels=wheels)
     doc["shapes"] = list(shape_set(shapes))  # the product's candidate shapes
+    if compare:  # every shape together, then each alone, on the same split
+        doc["shape_comparison"] = skill.compare_shapes(
+            histories, growth, hide_last=hide_last, keep_first=keep_first,
+            hide_after_km=hide_after_km, truth=truth, limits=limits, horizon_km=horizon_km,
+            risk=risk,
+        )  # fmt: skip
     if as_json:
         print(json.dumps(doc, allow_nan=False))
         return
     _print_skill(doc, str(directory))
+    if compare:
+        _print_comparison(doc["shape_comparison"])
+
+
+def _print_comparison(rows: list[dict]) -> None:
+    def km(v):
+        return "—" if v is None else f"{v:,.0f} km"
+
+    def pct(v):
+        return "—" if v is None else f"{100 * v:.0f} %"
+
+    print("\ngrowth shapes compared (central crossing: median / 90th pct |error|, late > 20 %, "
+          "band coverage; recommendation: late > 20 %):")  # fmt: skip
+    for r in rows:
+        name = "all" if len(r["shapes"]) > 1 else r["shapes"][0]
+        mark = "  <- lowest median |error|" if r["best"] else ""
+        print(f"  {name:<10} {km(r['median_abs_error_km']):>11} / {km(r['p90_abs_error_km']):>11}"
+              f"  late {pct(r['late_share']):>5}  coverage {pct(r['coverage']):>5}  "
+              f"recommendation late {pct(r['recommended_late_share']):>5}{mark}")  # fmt: skip
+    best = next((r for r in rows if r["best"]), None)
+    if best is not None:
+        print(
+            f"to forecast with it: --shapes {','.join(best['shapes'])} "
+            f"(service: WHEELPOLY_FORECAST_SHAPES={','.join(best['shapes'])})"
+        )
 
 
 @cli.command("backtest")
@@ -290,6 +321,14 @@ def backtest_cmd(
         str | None,
         typer.Option("--shapes", help="--histories: " + SHAPES_HELP),
     ] = None,
+    compare_shapes: Annotated[
+        bool,
+        typer.Option(
+            "--compare-shapes",
+            help="--histories: also backtest every shape together and each alone on the same "
+            "split, and name the set with the lowest median |error| (JSON: shape_comparison).",
+        ),
+    ] = False,
 ) -> None:
     """Backtest the forecast: by default on the synthetic demo fleet (generated in memory, no
     database: hide every wheel's last profile, forecast it from the earlier ones, report the
@@ -311,12 +350,14 @@ def backtest_cmd(
                             keep_first=keep_first, hide_after_km=hide_after_km,
                             truth_path=truth, horizon_km=horizon_km, wheels=wheels,
                             as_json=as_json, risk=risk,
-                            shapes=shapes_option(physics_only, shapes))  # fmt: skip
+                            shapes=shapes_option(physics_only, shapes),
+                            compare=compare_shapes)  # fmt: skip
         return
     for opt, v in (("--hide-last", hide_last), ("--keep-first", keep_first),
                    ("--hide-after-km", hide_after_km), ("--truth", truth),
                    ("--radius-m", radius_m), ("--risk", risk),
-                   ("--physics-only", physics_only or None), ("--shapes", shapes)):  # fmt: skip
+                   ("--physics-only", physics_only or None), ("--shapes", shapes),
+                   ("--compare-shapes", compare_shapes or None)):  # fmt: skip
         if v is not None:
             fail(f"{opt}: only with --histories")
     _demo_backtest(seed, speed_kmh, growth_csv, horizon_km, wheels, as_json)

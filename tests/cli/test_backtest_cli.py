@@ -95,6 +95,37 @@ def test_backtest_shapes_restricts_the_candidates_as_the_library_does(folder):
     assert doc["forecasters"]["last_two_points"] == default["forecasters"]["last_two_points"]
 
 
+def test_compare_shapes_backtests_each_set_and_names_the_lowest_median(folder):
+    """``--compare-shapes``: one row per set (all, then each shape alone), each equal to the
+    library's backtest with that set; ``best`` on the lowest median |error|; the text names
+    the set to configure."""
+    from app.cli.backtest import read_truth
+    from app.cli.forecast import limits_from_settings, read_history, settings_risk
+    from wheelpoly_core.prognosis import skill
+
+    out, growth = folder
+    args = ("backtest", "--histories", out, "--growth-csv", growth, "--keep-first", 4,
+            "--truth", out / "truth.json")  # fmt: skip
+    res = run(*args, "--compare-shapes", "--json")
+    assert res.exit_code == 0, res.output
+    rows = json.loads(res.stdout)["shape_comparison"]
+    assert [r["shapes"] for r in rows] == [list(SHAPES), *([s] for s in SHAPES)]
+    hs = [read_history(p, None) for p in sorted(out.glob("*.csv"))]
+    kw = dict(keep_first=4, truth=read_truth(out / "truth.json", 30.0),
+              limits=limits_from_settings(), risk=settings_risk())  # fmt: skip
+    for r in rows:
+        lib = skill.backtest_histories(hs, np.full(40, 0.1), shapes=tuple(r["shapes"]), **kw)
+        assert r["median_abs_error_km"] == lib.forecasters["wheelpoly"].median_abs_error_km
+        assert r["coverage"] == lib.forecasters["wheelpoly"].coverage
+        assert r["recommended_late_share"] == lib.forecasters["wheelpoly_recommended"].late_share
+    medians = [r["median_abs_error_km"] for r in rows]
+    assert [r["best"] for r in rows] == [i == medians.index(min(medians)) for i in range(len(rows))]
+    text = run(*args, "--compare-shapes").stdout
+    best = next(r for r in rows if r["best"])
+    assert "growth shapes compared" in text and "<- lowest median |error|" in text
+    assert f"WHEELPOLY_FORECAST_SHAPES={','.join(best['shapes'])}" in text
+
+
 def test_backtest_histories_text_default_hides_the_last(folder):
     out, growth = folder
     res = run("backtest", "--histories", out, "--growth-csv", growth)
@@ -123,6 +154,7 @@ def test_one_line_errors(folder, tmp_path):
     _one_line(run("backtest", "--hide-last", 1), "--hide-last: only with --histories")
     _one_line(run("backtest", "--risk", 0.1), "--risk: only with --histories")
     _one_line(run("backtest", "--shapes", "recent"), "--shapes: only with --histories")
+    _one_line(run("backtest", "--compare-shapes"), "--compare-shapes: only with --histories")
     _one_line(run("backtest", "--histories", out, "--growth-csv", growth, "--shapes", "sawtooth"),
               "--shapes: unknown growth shape(s) 'sawtooth'")  # fmt: skip
     _one_line(run("backtest", "--histories", out, "--growth-csv", growth, "--shapes", "recent",

@@ -74,6 +74,7 @@ __all__ = [
     "Truth",
     "WheelSkill",
     "backtest_histories",
+    "compare_shapes",
     "hidden_truth",
     "law_truth",
     "n_shown",
@@ -437,3 +438,41 @@ def backtest_histories(
         wheels=tuple(rows),
         skipped=tuple(skipped),
     )
+
+
+def compare_shapes(histories: Sequence[WheelHistory], growth, *, candidates=None, **kwargs):
+    """Backtest the product once per candidate shape set (every shape together, then each
+    shape alone, unless *candidates* names the sets) on the same split: the evidence for
+    choosing a fleet's ``--shapes`` / ``WHEELPOLY_FORECAST_SHAPES``. Other keywords as
+    :func:`backtest_histories`.
+
+    Returns
+    -------
+    list of dict
+        Per set, in order: ``shapes`` and, of the central crossing, ``median_abs_error_km``,
+        ``p90_abs_error_km``, ``late_share`` and ``coverage``; of the recommendation
+        ``recommended_late_share``; ``best`` is True on the set with the lowest median
+        |error| of the central crossing (the first of equals) — the issue's main target;
+        coverage and lateness stand beside it for the operator to weigh.
+    """
+    from wheelpoly_core.prognosis.model_choice import SHAPES, shape_set
+
+    sets = [SHAPES, *((s,) for s in SHAPES)] if candidates is None else candidates
+    out = []
+    for spec in sets:
+        shapes = shape_set(spec)
+        run = backtest_histories(histories, growth, shapes=shapes, **kwargs).forecasters
+        c, r = run[PRODUCT], run[PRODUCT_RECOMMENDED]
+        out.append({
+            "shapes": list(shapes),
+            "median_abs_error_km": c.median_abs_error_km,
+            "p90_abs_error_km": c.p90_abs_error_km,
+            "late_share": c.late_share,
+            "coverage": c.coverage,
+            "recommended_late_share": r.late_share,
+            "best": False,
+        })  # fmt: skip
+    scored = [i for i, row in enumerate(out) if row["median_abs_error_km"] is not None]
+    if scored:
+        out[min(scored, key=lambda i: out[i]["median_abs_error_km"])]["best"] = True
+    return out
