@@ -566,11 +566,10 @@ def _write(s, job_id, wheel_id, doc, err, fit, settings, mode, adopt=False, skil
     of an adopted job (``adopt: true``) also becomes the wheel's latest forecast and
     refreshes its health (a what-if job's results stay its own), its own fit stored with its
     held-out records *skill*, as the upload refresh stores them."""
-    if doc is not None and adopt:  # the wheel's row lock first, as every writer of a wheel
-        wheel = repo.wheel_for_write(s, wheel_id)  # takes it (uploads, the refresh drainer)
-    if not repo.add_result(s, job_id, wheel_id, doc, err):
-        return
-    if doc is not None and adopt:
+    store = doc is not None and adopt
+    # the wheel's row lock first, as every writer of a wheel takes it (uploads, the drainer)
+    wheel = repo.wheel_for_write(s, wheel_id) if store else None
+    if repo.add_result(s, job_id, wheel_id, doc, err) and store:
         _store(s, job_id, wheel, doc, fit, settings, mode, skill=skill)
 
 

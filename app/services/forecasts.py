@@ -566,12 +566,6 @@ def shape_plan_for(
     )  # fmt: skip
 
 
-def _records_concat(records):
-    from wheelpoly_core.prognosis.model_choice import SkillRecords
-
-    return SkillRecords.concat(records)
-
-
 def own_records(inputs: WheelInputs, growth: np.ndarray, band, prior):
     """The wheel's held-out records (``model_choice.skill_records``) with the multiplier's
     fleet prior *prior*."""
@@ -880,7 +874,9 @@ def refresh_forecast(
             session, [wheel.trainset], {wheel.id: fit}, fits=[(w, f) for w, f, _ in stored]
         )
         cal = calibration_for(fit, prior)
-        fleet = _records_concat([r for w, _, r in stored if w != wheel.id])
+        from wheelpoly_core.prognosis.model_choice import SkillRecords
+
+        fleet = SkillRecords.concat([r for w, _, r in stored if w != wheel.id])
         plan = shape_plan_for(
             inputs, g, limits.band, cal, (), fleet=fleet, candidates=s.forecast_shapes
         )
