@@ -241,7 +241,12 @@ def _print_comparison(rows: list[dict]) -> None:
               f"  late {pct(r['late_share']):>5}  coverage {pct(r['coverage']):>5}  "
               f"recommendation late {pct(r['recommended_late_share']):>5}{mark}")  # fmt: skip
     best = next((r for r in rows if r["best"]), None)
-    if best is not None:
+    if best is None:
+        print(
+            "no set could be scored: no wheel's hidden profiles reach the alarm (hide more "
+            "profiles, or give --truth)"
+        )
+    else:
         print(
             f"to forecast with it: --shapes {','.join(best['shapes'])} "
             f"(service: WHEELPOLY_FORECAST_SHAPES={','.join(best['shapes'])})"

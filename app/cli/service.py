@@ -32,7 +32,15 @@ def _settings(data_dir: Path | None = None, database_url: str | None = None, **o
     try:
         return Settings(**kw)
     except ValidationError as exc:
-        fail("invalid settings: " + "; ".join(e["msg"] for e in exc.errors()))
+        fail("invalid settings: " + "; ".join(_setting_error(e) for e in exc.errors()))
+
+
+def _setting_error(e: dict) -> str:
+    """One validation error of the settings, naming its environment variable
+    (``WHEELPOLY_FORECAST_RISK: Input should be less than 0.5``)."""
+    loc = [str(x) for x in e.get("loc") or () if x != "__root__"]
+    msg = str(e["msg"]).removeprefix("Value error, ")
+    return f"WHEELPOLY_{loc[0].upper()}: {msg}" if loc else msg
 
 
 def _demo_contents(path: Path) -> dict[str, int] | None:

@@ -126,6 +126,19 @@ def test_compare_shapes_backtests_each_set_and_names_the_lowest_median(folder):
     assert f"WHEELPOLY_FORECAST_SHAPES={','.join(best['shapes'])}" in text
 
 
+def test_compare_shapes_says_when_nothing_can_be_scored(folder, tmp_path):
+    """Histories measured only up to below the alarm, last profile hidden, no known law:
+    every set's errors are unknown; the text says so instead of naming a set."""
+    _, growth = folder
+    low = tmp_path / "low"
+    res = run("synthetic-histories", "--out", low, "--per-family", 1, "--seed", 3,
+              "--families", "linear_um")  # fmt: skip
+    assert res.exit_code == 0, res.output
+    res = run("backtest", "--histories", low, "--growth-csv", growth, "--compare-shapes")
+    assert res.exit_code == 0, res.output
+    assert "no set could be scored" in res.stdout and "<- lowest" not in res.stdout
+
+
 def test_backtest_histories_text_default_hides_the_last(folder):
     out, growth = folder
     res = run("backtest", "--histories", out, "--growth-csv", growth)

@@ -80,6 +80,20 @@ def test_fresh_without_demo_is_refused(tmp_path):
     assert r.exit_code == 2 and "--demo" in r.output
 
 
+@pytest.mark.parametrize(
+    ("var", "value", "message"),
+    [
+        ("WHEELPOLY_FORECAST_SHAPES", "rm_lwa",
+         "WHEELPOLY_FORECAST_SHAPES: unknown growth shape(s) 'rm_lwa'"),
+        ("WHEELPOLY_FORECAST_RISK", "0.9",
+         "WHEELPOLY_FORECAST_RISK: Input should be less than 0.5"),
+    ],
+)  # fmt: skip
+def test_invalid_settings_name_their_variable(tmp_path, fake_server, var, value, message):
+    r = CliRunner().invoke(cli, ["serve", "--demo", "--data-dir", str(tmp_path)], env={var: value})
+    assert r.exit_code == 2 and message in r.output, r.output
+
+
 def test_keys_create_names_its_database_and_reaches_the_demo(tmp_path, fake_server):
     from app.core.security import hash_token
 

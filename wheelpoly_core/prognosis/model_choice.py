@@ -188,7 +188,8 @@ def shape_set(spec) -> tuple[str, ...]:
         return SHAPES
     if spec is False:
         return ("physics",)
-    names = [n.strip() for n in spec.split(",")] if isinstance(spec, str) else list(spec)
+    names = spec.split(",") if isinstance(spec, str) else list(spec)
+    names = [n.strip().lower() for n in names]  # "Recent, PHYSICS" as typed
     names = [n for n in names if n]
     bad = [n for n in names if n not in SHAPES]
     if bad:

@@ -107,6 +107,7 @@ def test_shape_set_names_the_candidates_or_refuses():
     assert shape_set(False) == ("physics",)
     assert shape_set(" recent ,physics") == ("physics", "recent")  # records' order, once
     assert shape_set(["rm_law", "rm_law"]) == ("rm_law",)
+    assert shape_set("Recent, PHYSICS") == ("physics", "recent")  # as a user types it
     for bad, text in (("sawtooth", "unknown growth shape(s) 'sawtooth'"), (",", "no growth")):
         with pytest.raises(
             InvalidParameter, match=text.replace("(", r"\(").replace(")", r"\)")
