@@ -10,6 +10,7 @@ from app.api.routes import (
     health,
     keys,
     measurements,
+    shape_choice,
     standards,
     statistics,
     trainsets,
@@ -44,4 +45,5 @@ api_router.include_router(standards.router)
 api_router.include_router(keys.router)
 api_router.include_router(forecasts.router)
 api_router.include_router(backtest.router)
+api_router.include_router(shape_choice.router)
 api_router.include_router(trainsets.router)

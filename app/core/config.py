@@ -169,10 +169,12 @@ class Settings(BaseSettings):
         "the alarm is reached earlier with probability r); docs/decisions/prognosis_shapes.md.",
     )
     forecast_shapes: str = Field(
-        "all",
-        description="Growth shapes a forecast may weigh, comma-separated (physics, rate, "
-        "quadratic, rm_law, linear_um, recent; default all): e.g. the set that won on the "
-        "fleet's own `wheelpoly backtest --histories ... --shapes` (uploads and jobs).",
+        "auto",
+        description="Growth shapes a forecast may weigh (uploads, jobs, backtests): `auto` "
+        "(default) the fleet's latest stored choice (`POST /api/v1/fleet/shape-choice`; every "
+        "shape while none is stored), `all`, or comma-separated names (physics, rate, "
+        "quadratic, rm_law, linear_um, recent), e.g. the set that won on the fleet's own "
+        "`wheelpoly backtest --histories ... --compare-shapes`.",
     )
     forecast_workers: int = Field(
         2, ge=1, le=32, description="Threads of the in-process forecast runner."
@@ -293,6 +295,8 @@ class Settings(BaseSettings):
         from wheelpoly_core.errors import InvalidInput
         from wheelpoly_core.prognosis.model_choice import shape_set
 
+        if v.strip().lower() == "auto":  # the stored choice (app.services.shape_choice)
+            return "auto"
         try:
             shape_set(v)
         except InvalidInput as exc:

@@ -14,6 +14,7 @@ from typing import Any
 
 from sqlalchemy import (
     JSON,
+    Boolean,
     CheckConstraint,
     Float,
     ForeignKey,
@@ -368,3 +369,26 @@ class DashboardSession(Base):
     created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
     expires_at: Mapped[datetime] = mapped_column(UTCDateTime, index=True)
     ended_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
+
+
+class ShapeChoice(Base):
+    """A planner's run of the fleet's shape choice (``POST /fleet/shape-choice``, migration
+    0007_shape_choice; ``wheelpoly_core.prognosis.shape_choice``): the growth shapes the
+    fleet's forecasts may weigh, chosen on the fleet's own backtest of the distance to the
+    alarm, with the comparison it was chosen on. Append-only: the latest adopted row applies
+    (``WHEELPOLY_FORECAST_SHAPES=auto``), earlier rows are the audit trail."""
+
+    __tablename__ = "shape_choice"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    shapes: Mapped[str] = mapped_column(String(200))
+    chosen: Mapped[bool] = mapped_column(Boolean)
+    meets_targets: Mapped[bool] = mapped_column(Boolean)
+    reason: Mapped[str] = mapped_column(Text)
+    n_histories: Mapped[int] = mapped_column(Integer)
+    n_scored: Mapped[int] = mapped_column(Integer)
+    evidence: Mapped[dict[str, Any]] = mapped_column(JSON)
+    created_by_key_id: Mapped[int | None] = mapped_column(
+        ForeignKey("api_key.id", ondelete="SET NULL")
+    )
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow, index=True)

@@ -39,6 +39,7 @@ from app.db.session import writing
 from app.jobs.progress import JobProgress
 from app.services import forecasts as fsvc
 from app.services.health import refresh_health, refresh_health_many
+from app.services.shape_choice import candidate_shapes
 
 __all__ = [
     "MAX_ATTEMPTS",
@@ -86,7 +87,7 @@ def forecast_group(
     weighs the growth shapes and takes the conformal band, as the upload refresh does; the
     fleet records may be given as the ``(start, stop)`` of the wheel's own rows in *pool*,
     the job's pooled records, :func:`app.services.forecasts.fleet_pool`);
-    *candidates*: the shapes the forecasts may weigh (``settings.forecast_shapes``);
+    *candidates*: the shapes the forecasts may weigh (``shape_choice.candidate_shapes``);
     returns ``(wheel_id, doc, error)`` per wheel — one wheel's failure does not fail its
     group.
     """
@@ -282,6 +283,7 @@ def run_forecast_job(
             fits[w.id] = fsvc.own_fit(inp, g, limits.band)
             items[w.id] = (inp, g, note)
         rows = [] if full else repo.stored_own_fits(s, {w.trainset for w in wheels})
+        candidates = candidate_shapes(s, settings)  # the setting, or the fleet's choice
         # the fleet prior needs every wheel's own fit: computed here (≈ 0.5 ms per wheel);
         # the held-out records, which need the prior, are computed on the workers (below)
         prior = None if full else fsvc.fleet_prior_for(s, None, fits, rows=rows)
@@ -384,7 +386,7 @@ def run_forecast_job(
                     for inp in group
                 ]  # fmt: skip
                 f = executor.submit(forecast_group, payload, limits, options, pool_arg,
-                                    settings.forecast_shapes)  # fmt: skip
+                                    candidates)  # fmt: skip
             futures[f] = [inp.wheel_id for inp in group]
         with factory() as s:
             waiting = {f for f in futures if not isinstance(futures[f], _Records)}

@@ -34,7 +34,7 @@ from app.core.config import Settings
 from app.db import repositories as repo
 from app.db.models import Profile, Wheel
 
-__all__ = ["backtest_trainset", "period_histories"]
+__all__ = ["backtest_trainset", "period_histories", "service_growth"]
 
 #: Most histories one request backtests (a trainset has 64 wheels; a few periods each).
 MAX_HISTORIES = 1000
@@ -55,9 +55,30 @@ def _periods(session: Session, wheel: Wheel) -> list[tuple[str, float | None, li
     return out
 
 
-def period_histories(session: Session, wheels, band, split: dict[str, Any], store=None):
+def service_growth(s: Settings):
+    """(operating profile, growth source ``(orders, radius_m) -> rates``, the notes it
+    collects): the service's screening growth, as the forecasts use it."""
+    from app.services.forecasts import growth_rates, upload_config
+
+    config = upload_config(s)
+    notes: set[str] = set()
+
+    def growth(orders, radius_m):
+        g, note = growth_rates(config, radius_m)
+        if note:
+            notes.add(note)
+        return g[np.asarray(orders, dtype=int) - 1]
+
+    return config, growth, notes
+
+
+def period_histories(session: Session, wheels, band, split: dict[str, Any], store=None, *,
+                     until_db: float | None = None):  # fmt: skip
     """(histories, skipped) of every re-profiling period of *wheels* (module docstring);
-    *split* as for ``skill.n_shown``; *store* the sample store (``repo.profile_samples``)."""
+    *split* as for ``skill.n_shown``; *store* the sample store (``repo.profile_samples``).
+    *until_db*: only the periods whose band maximum reaches it, each cut after its first
+    profile at or over it (the distance to that level is what is scored; the periods that
+    never reach it are left out silently)."""
     from wheelpoly_core.analysis import analyze_profile
     from wheelpoly_core.errors import WheelpolyError
     from wheelpoly_core.prognosis import skill
@@ -77,7 +98,12 @@ def period_histories(session: Session, wheels, band, split: dict[str, Any], stor
                 h = WheelHistory(key, tuple(d for d, _ in items),
                                  tuple(p.analysis for p in rows), float(rows[-1].radius_m),
                                  tuple(p.measured_at for p in rows))  # fmt: skip
-                band_levels(h, band)
+                bmax = band_levels(h, band).max(axis=1)
+                if until_db is not None:
+                    over = np.flatnonzero(bmax >= until_db)
+                    if over.size == 0 or over[0] == 0:
+                        continue
+                    h, rows = h.head(int(over[0]) + 1), rows[: int(over[0]) + 1]
                 k = skill.n_shown(h, **split)
                 if 2 <= k:
                     start_p = rows[k - 1]
@@ -120,9 +146,11 @@ def backtest_trainset(
         given twice.
     """
     from app.core.errors import Problem, field_error
-    from app.services.forecasts import growth_rates, limits_of, store_for, upload_config
+    from app.services.forecasts import limits_of, store_for
+    from app.services.shape_choice import candidate_shapes
     from wheelpoly_core.errors import InsufficientData
     from wheelpoly_core.prognosis import skill
+    from wheelpoly_core.prognosis.model_choice import shape_set
 
     if repo.get_trainset(session, trainset) is None:
         raise Problem(404, f"no trainset {trainset!r}",
@@ -137,18 +165,11 @@ def backtest_trainset(
     histories, unread = period_histories(
         session, repo.wheels_of_trainset(session, trainset), limits.band, split, store_for(s)
     )
-    config = upload_config(s)
-    notes: set[str] = set()
-
-    def growth(orders, radius_m):
-        g, note = growth_rates(config, radius_m)
-        if note:
-            notes.add(note)
-        return g[np.asarray(orders, dtype=int) - 1]
-
+    config, growth, notes = service_growth(s)
+    shapes = candidate_shapes(session, s)
     try:
         result = skill.backtest_histories(histories, growth, limits=limits, horizon_km=horizon_km,
-                                          risk=s.forecast_risk, **split)  # fmt: skip
+                                          risk=s.forecast_risk, shapes=shapes, **split)  # fmt: skip
     except InsufficientData as exc:
         reasons = "; ".join(f"{k}: {r}" for k, r in unread[:3])
         raise Problem(
@@ -159,5 +180,6 @@ def backtest_trainset(
         ) from None  # fmt: skip
     doc = result.to_dict(wheels=wheels)
     doc["skipped"] = [{"key": k, "reason": r} for k, r in unread] + doc["skipped"]
+    doc["shapes"] = list(shape_set(shapes))  # the product's candidates, as it forecasts
     doc.update(trainset=trainset, growth=config.to_dict(), notes=sorted(notes))
     return doc

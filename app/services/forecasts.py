@@ -551,7 +551,7 @@ def shape_plan_for(
     errors from its stored profiles (*own*, computed unless given), pooled with the records
     stored with its trainset's other forecasts (*rows*: ``repo.stored_own_fits``, the ``skill``
     of each own fit; or *fleet*, the pooled records, when given); *candidates* the shapes it
-    may weigh (``settings.forecast_shapes``; default all)."""
+    may weigh (``shape_choice.candidate_shapes``; default all)."""
     from wheelpoly_core.prognosis.model_choice import SkillRecords, plan_shapes, shape_set
 
     g = np.asarray(growth, dtype=float)[band[0] - 1 : band[1]]
@@ -874,12 +874,14 @@ def refresh_forecast(
             session, [wheel.trainset], {wheel.id: fit}, fits=[(w, f) for w, f, _ in stored]
         )
         cal = calibration_for(fit, prior)
+        from app.services.shape_choice import candidate_shapes
         from wheelpoly_core.prognosis.model_choice import SkillRecords
 
         fleet = SkillRecords.concat([r for w, _, r in stored if w != wheel.id])
         plan = shape_plan_for(
-            inputs, g, limits.band, cal, (), fleet=fleet, candidates=s.forecast_shapes
-        )
+            inputs, g, limits.band, cal, (), fleet=fleet,
+            candidates=candidate_shapes(session, s),
+        )  # fmt: skip
         doc = compute(
             inputs, g, cal, limits,
             speed_kmh=config.max_speed_kmh, km_per_day=s.forecast_km_per_day,

@@ -9,6 +9,7 @@ import pytest
 from app.db import repositories as repo
 from app.db.models import Wheel
 from app.services import forecasts as fsvc
+from app.services.shape_choice import candidate_shapes
 from tests.app.helpers import form, profile_csv
 
 pytestmark = pytest.mark.db
@@ -69,7 +70,8 @@ def _old_refresh_doc(session, wheel, s):
     rows = repo.stored_own_fits(session, [wheel.trainset])
     prior = fsvc.fleet_prior_for(session, [wheel.trainset], {wheel.id: fit}, rows=rows)
     cal = fsvc.calibration_for(fit, prior)
-    plan = fsvc.shape_plan_for(inputs, g, limits.band, cal, rows, candidates=s.forecast_shapes)
+    plan = fsvc.shape_plan_for(inputs, g, limits.band, cal, rows,
+                               candidates=candidate_shapes(session, s))  # fmt: skip
     doc = fsvc.compute(
         inputs, g, cal, limits, speed_kmh=config.max_speed_kmh,
         km_per_day=s.forecast_km_per_day, horizon_km=s.forecast_horizon_km,

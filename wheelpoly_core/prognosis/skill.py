@@ -451,9 +451,11 @@ def compare_shapes(histories: Sequence[WheelHistory], growth, *, candidates=None
     list of dict
         Per set, in order: ``shapes`` and, of the central crossing, ``median_abs_error_km``,
         ``p90_abs_error_km``, ``late_share`` and ``coverage``; of the recommendation
-        ``recommended_late_share``; ``best`` is True on the set with the lowest median
-        |error| of the central crossing (the first of equals) — the issue's main target;
-        coverage and lateness stand beside it for the operator to weigh.
+        ``recommended_late_share``; ``n_scored`` the wheels whose truth crosses within the
+        horizon (hits + misses: what the errors are over); ``best`` is True on the set with
+        the lowest median |error| of the central crossing (the first of equals) — the issue's
+        main target; coverage and lateness stand beside it for the operator to weigh
+        (:func:`~wheelpoly_core.prognosis.shape_choice.choose_shape_set` weighs them).
     """
     from wheelpoly_core.prognosis.model_choice import SHAPES, shape_set
 
@@ -470,6 +472,7 @@ def compare_shapes(histories: Sequence[WheelHistory], growth, *, candidates=None
             "late_share": c.late_share,
             "coverage": c.coverage,
             "recommended_late_share": r.late_share,
+            "n_scored": c.n_hit + c.n_missed,
             "best": False,
         })  # fmt: skip
     scored = [i for i, row in enumerate(out) if row["median_abs_error_km"] is not None]

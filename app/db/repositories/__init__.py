@@ -11,6 +11,7 @@ of work does); every SQL statement of the services and jobs lives here.
 - :mod:`.health`, :mod:`.forecasts`, :mod:`.jobs`, :mod:`.keys`, :mod:`.audit`;
 - :mod:`.signin` — used one-time sign-in links, dashboard sessions.
 - :mod:`.calendar` — when wheels were last measured.
+- :mod:`.shape_choices` — the fleet's choices of growth shapes (append-only).
 
 Every name is also importable from this package (``from app.db import repositories as
 repo; repo.latest_state(...)``), as before the split.
@@ -31,6 +32,7 @@ from app.db.repositories.profiles import *  # noqa: F403
 from app.db.repositories.recordings import *  # noqa: F403
 from app.db.repositories.requeue import *  # noqa: F403
 from app.db.repositories.samples import *  # noqa: F403
+from app.db.repositories.shape_choices import *  # noqa: F403
 from app.db.repositories.signin import *  # noqa: F403
 from app.db.repositories.trainsets import *  # noqa: F403
 from app.db.repositories.wheels import *  # noqa: F403

@@ -3,7 +3,7 @@ left out of every list and "latest" query; :func:`get_profile` still returns the
 
 from __future__ import annotations
 
-from sqlalchemy import select
+from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from app.db.models import Profile, Wheel
@@ -22,6 +22,7 @@ __all__ = [
     "profile_samples",
     "profiles_by_ids",
     "profiles_with_wheels",
+    "wheels_with_profiles",
 ]
 
 
@@ -51,6 +52,18 @@ def list_profiles(
     if since_mileage_km is not None:
         stmt = stmt.where(Profile.mileage_km >= since_mileage_km)
     return list(session.scalars(stmt.order_by(Profile.mileage_km, Profile.measured_at)))
+
+
+def wheels_with_profiles(session: Session, at_least: int) -> list[Wheel]:
+    """The wheels with at least *at_least* active profiles, by id."""
+    n = func.count(Profile.id)
+    ids = (
+        select(Profile.wheel_id)
+        .where(Profile.withdrawn_at.is_(None))
+        .group_by(Profile.wheel_id)
+        .having(n >= int(at_least))
+    )
+    return list(session.scalars(select(Wheel).where(Wheel.id.in_(ids)).order_by(Wheel.id)))
 
 
 def latest_profile(session: Session, wheel_id: int) -> Profile | None:
