@@ -175,6 +175,7 @@ def _histories_backtest(directory: Path, *, growth, radius_m, hide_last, keep_fi
     from wheelpoly_core.errors import InvalidInput
     from wheelpoly_core.prognosis import skill
     from wheelpoly_core.prognosis.model_choice import shape_set
+    from wheelpoly_core.prognosis.shape_choice import choose_shape_set
 
     if not directory.is_dir():
         fail(f"--histories: not a directory: {directory}")
@@ -217,15 +218,17 @@ def _histories_backtest(directory: Path, *, growth, radius_m, hide_last, keep_fi
             hide_after_km=hide_after_km, truth=truth, limits=limits, horizon_km=horizon_km,
             risk=risk,
         )  # fmt: skip
+        # the service's rule (POST /fleet/shape-choice), on the same rows
+        doc["shape_choice"] = choose_shape_set(doc["shape_comparison"]).to_dict()
     if as_json:
         print(json.dumps(doc, allow_nan=False))
         return
     _print_skill(doc, str(directory))
     if compare:
-        _print_comparison(doc["shape_comparison"])
+        _print_comparison(doc["shape_comparison"], doc["shape_choice"])
 
 
-def _print_comparison(rows: list[dict]) -> None:
+def _print_comparison(rows: list[dict], choice: dict) -> None:
     def km(v):
         return "—" if v is None else f"{v:,.0f} km"
 
@@ -251,6 +254,9 @@ def _print_comparison(rows: list[dict]) -> None:
             f"to forecast with it: --shapes {','.join(best['shapes'])} "
             f"(service: WHEELPOLY_FORECAST_SHAPES={','.join(best['shapes'])})"
         )
+    print(f"the service's rule (POST /fleet/shape-choice) would choose: {choice['reason']}"
+          if choice["chosen"] else f"the service's rule would keep the default: "
+          f"{choice['reason']}")  # fmt: skip
 
 
 @cli.command("backtest")

@@ -50,7 +50,6 @@ def _get(client, auth, role="reader"):
 
 
 def test_comparison_matches_the_backtest_and_the_choice_is_adopted(app, client, auth, fleet):
-    from app.services import backtest
     from wheelpoly_core.prognosis.model_choice import SHAPES
     from wheelpoly_core.prognosis.shape_choice import choose_shape_set
 
