@@ -337,8 +337,10 @@ def forecast_profile(
     if shapes is not None:
         lm, shapes_doc = _mixture(lm, band_idx, shapes, risk)
 
+    lm_grid = _GridOffsets(lm, grid)  # each scenario's offsets on the grid computed once
+
     def band_max(which):
-        return lambda d: (lm.level0[band_idx] + lm.offsets(d, which)[:, band_idx]).max(axis=1)
+        return lambda d: (lm.level0[band_idx] + lm_grid.offsets(d, which)[:, band_idx]).max(axis=1)
 
     basis: list = []  # one OorBasis for the three scenarios, made on first use
     oor_funs: dict = {}  # one function per scenario: its grid values, kept, serve the
@@ -348,7 +350,7 @@ def forecast_profile(
         if not basis:
             basis.append(oor_basis(start))
         if which not in oor_funs:
-            oor_funs[which] = oor_function(start, lm, which, grid, basis[0])
+            oor_funs[which] = oor_function(start, lm_grid, which, grid, basis[0])
         return oor_funs[which]
 
     start_day = _as_date(start_date)
@@ -417,7 +419,7 @@ def forecast_profile(
     )
     mid_dom = lm.level0[band_idx] + lm.offsets(np.array([d_dom]), "mid")[0, band_idx]
     dominant = int(start.order[band_idx][int(np.argmax(mid_dom))])
-    traj_levels = {w: np.minimum(lm.level0 + lm.offsets(grid, w), MAX_LEVEL_DB) for w in sc}
+    traj_levels = {w: np.minimum(lm.level0 + lm_grid.offsets(grid, w), MAX_LEVEL_DB) for w in sc}
     traj = Trajectory(
         distance_km=grid,
         mileage_km=grid + start_mileage_km,
@@ -465,6 +467,25 @@ def forecast_profile(
         _levels=lm,
         _band_idx=band_idx,
     )
+
+
+class _GridOffsets:
+    """A level model whose offsets at the forecast's grid (the array itself) are computed
+    once per scenario and shared by every caller (the crossing searches of each limit, the
+    OOR and the trajectory read them; none writes into them); other distances as asked."""
+
+    def __init__(self, lm, grid: np.ndarray):
+        self.lm, self.grid, self.level0 = lm, grid, lm.level0
+        self._kept: dict[str, np.ndarray] = {}
+
+    def offsets(self, d_km, which: str) -> np.ndarray:
+        if d_km is not self.grid:
+            return self.lm.offsets(d_km, which)
+        hit = self._kept.get(which)
+        if hit is None:
+            hit = self._kept[which] = self.lm.offsets(self.grid, which)
+            hit.flags.writeable = False  # shared: a caller writing into it would fail loudly
+        return hit
 
 
 def _mixture(lm: LevelModel, band_idx: np.ndarray, plan, risk: float):

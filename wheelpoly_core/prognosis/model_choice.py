@@ -230,11 +230,18 @@ def shape_deltas(distance_km, amplitude_um, physics_rate, shapes=SHAPES):
     fitted = fit_order_shapes(
         distance_km, _levels(amplitude_um), [s for s in shapes if s != "physics"]
     )
+    # the orders below the background follow the physics rate: their columns computed
+    # alone, (u/10³)·(m g_j) for those j only (the same products as the full outer product's)
+    rest = np.flatnonzero(~sig)
+    rest_rate = rate[rest]
     for name, f in fitted.items():
+        if rest.size == 0:
+            out[name] = f
+            continue
 
         def shaped(u, f=f):
             v = f(u)
-            v[:, ~sig] = physics(u)[:, ~sig]
+            v[:, rest] = np.multiply.outer(np.asarray(u, dtype=float) / 1e3, rest_rate)
             return v
 
         out[name] = shaped

@@ -167,9 +167,7 @@ def fit_order_shapes(distance_km, level_db, shapes=FITTED_SHAPES):
     xk = float(x[-1])
     out = {}
 
-    def clip(v):
-        return np.clip(v, -_MAX_DELTA_DB, _MAX_DELTA_DB)
-
+    clip = _clip_delta
     rate = _line(x, y)[1]
     for name in shapes:
         if k < _MIN_POINTS[name] or np.ptp(x) == 0:
@@ -216,6 +214,14 @@ def fit_order_shapes(distance_km, level_db, shapes=FITTED_SHAPES):
             r_last = _line(x[last2], y[last2])[1]
             out[name] = lambda u, r=r_last: clip(np.multiply.outer(np.asarray(u) / 1e3, r))
     return out
+
+
+def _clip_delta(v: np.ndarray) -> np.ndarray:
+    """``np.clip(v, −400, 400)`` [dB] in place on the fresh float array *v* (the same values,
+    NaN kept), without np.clip's dispatch: the shapes are evaluated at every probe of a
+    forecast's crossing searches."""
+    np.maximum(v, -_MAX_DELTA_DB, out=v)
+    return np.minimum(v, _MAX_DELTA_DB, out=v)
 
 
 def _last_two_groups(x_mm: np.ndarray) -> np.ndarray | None:

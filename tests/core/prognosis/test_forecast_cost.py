@@ -1,0 +1,173 @@
+"""The forecast's CPU cuts (issue 17, a 64 000-wheel plan in 10 minutes) change no number:
+every forecast of a seeded synthetic fleet (all growth families, all shapes, the EN 15313
+crossing searched) and every held-out record equal, float for float, those of the
+formulation before the cuts, kept here as reference functions and patched back in."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from wheelpoly_core import prognosis as fc
+from wheelpoly_core.prognosis import forecast as fmod
+from wheelpoly_core.prognosis import model_choice as mc
+from wheelpoly_core.prognosis import shapes as shp
+from wheelpoly_core.prognosis import synthetic as syn
+from wheelpoly_core.prognosis import trajectory as tr
+
+
+def _old_shape_deltas(distance_km, amplitude_um, physics_rate, shapes=mc.SHAPES):
+    """model_choice.shape_deltas before the cut: the physics columns of the orders below the
+    background cut out of the full outer product at every call."""
+    rate = np.asarray(physics_rate, dtype=float)
+
+    def physics(u):
+        return np.multiply.outer(np.asarray(u, dtype=float) / 1e3, rate)
+
+    out = {"physics": physics} if "physics" in shapes else {}
+    sig = mc.signal_orders(amplitude_um)
+    if not sig.any():
+        return out
+    fitted = shp.fit_order_shapes(
+        distance_km, mc._levels(amplitude_um), [s for s in shapes if s != "physics"]
+    )
+    for name, f in fitted.items():
+
+        def shaped(u, f=f):
+            v = f(u)
+            v[:, ~sig] = physics(u)[:, ~sig]
+            return v
+
+        out[name] = shaped
+    return out
+
+
+def _old_clip(v):
+    return np.clip(v, -shp._MAX_DELTA_DB, shp._MAX_DELTA_DB)
+
+
+class _OldGridOffsets:
+    """No offsets kept: every caller computes them anew (the formulation before)."""
+
+    def __init__(self, lm, grid):
+        self.lm, self.level0 = lm, lm.level0
+
+    def offsets(self, d_km, which):
+        return self.lm.offsets(d_km, which)
+
+
+def _old_oor_basis(start):
+    """trajectory.oor_basis before the cut (three temporaries of (J, T, N'))."""
+    n_max = int(start.order[-1])
+    x0 = start.track_spectra
+    n_full = start.n_angles
+    stride = -(-n_full // tr._MAX_OOR_ANGLES)
+    p0 = np.fft.irfft(x0, n=n_full, axis=-1)[:, ::stride]
+    theta = 2.0 * np.pi * np.arange(0, n_full, stride) / n_full
+    xs = x0[:, 1 : n_max + 1].T
+    basis = np.multiply.outer(np.arange(1, n_max + 1, dtype=float), theta)[:, None, :]
+    basis = basis + np.angle(xs)[:, :, None]
+    np.cos(basis, out=basis)
+    basis *= (2.0 / n_full) * np.abs(xs)[:, :, None]
+    return tr.OorBasis(p0.reshape(-1), basis.reshape(n_max, -1), x0.shape[0], p0.shape[-1])
+
+
+def _old(monkeypatch):
+    monkeypatch.setattr(mc, "shape_deltas", _old_shape_deltas)
+    monkeypatch.setattr(shp, "_clip_delta", _old_clip)
+    monkeypatch.setattr(fmod, "_GridOffsets", _OldGridOffsets)
+    monkeypatch.setattr(fmod, "oor_basis", _old_oor_basis)
+
+
+@pytest.fixture(scope="module")
+def histories():
+    # two wheels of every family (seeded), their profiles analysed as uploads are
+    return [syn.history_of(w) for w in syn.synthetic_wheels(2, seed=2031)]
+
+
+def _fleet(histories, **kw):
+    growth = np.full(40, 0.05)
+    return fc.forecast_fleet(
+        histories, growth, speed_kmh=300.0, horizon_km=400_000.0, n_points=41, **kw
+    )[0]
+
+
+def _same(a, b, path=""):
+    """Equal float for float (NaN equal to NaN), recursively."""
+    if isinstance(a, dict):
+        assert a.keys() == b.keys(), path
+        for k in a:
+            _same(a[k], b[k], f"{path}.{k}")
+    elif isinstance(a, (list, tuple)):
+        assert len(a) == len(b), path
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
+            _same(x, y, f"{path}[{i}]")
+    elif isinstance(a, np.ndarray):
+        assert np.array_equal(a, b, equal_nan=True), path
+    elif isinstance(a, float) and a != a:
+        assert b != b, path
+    else:
+        assert a == b, path
+
+
+def _raw(f):
+    """Everything a stored forecast is made of, unrounded."""
+    t = f.trajectory
+    return {
+        "doc": f.to_dict(),
+        "thresholds": [dataclasses.asdict(th) for th in f.thresholds],
+        "trajectory": {k.name: getattr(t, k.name) for k in dataclasses.fields(t)},
+    }
+
+
+@pytest.mark.parametrize("shapes", [True, False, ["recent", "rm_law"]])
+def test_fleet_forecasts_equal_the_formulation_before(histories, monkeypatch, shapes):
+    new = _fleet(histories, shapes=shapes)
+    with monkeypatch.context() as m:
+        _old(m)
+        old = _fleet(histories, shapes=shapes)
+    assert new.keys() == old.keys() and len(new) == 12
+    crossed = 0
+    for key in new:
+        _same(_raw(new[key]), _raw(old[key]), key)
+        crossed += new[key].thresholds[-1].distance_km is not None
+    assert crossed >= 3  # the OOR crossing search ran to a crossing on several wheels
+
+
+def test_held_out_records_equal_the_formulation_before(histories, monkeypatch):
+    from wheelpoly_core.prognosis.history import band_amplitudes
+
+    g = np.full(21, 0.05)
+    args = [(h.mileage_km, band_amplitudes(h, (10, 30))) for h in histories]
+    new = [mc.skill_records(d, a, g) for d, a in args]
+    with monkeypatch.context() as m:
+        _old(m)
+        old = [mc.skill_records(d, a, g) for d, a in args]
+    for r, s in zip(new, old, strict=True):
+        assert np.array_equal(r.horizon_km, s.horizon_km)
+        assert np.array_equal(r.error_db, s.error_db, equal_nan=True)
+
+
+def test_shape_deltas_equal_the_formulation_before_with_background_orders():
+    # orders 3 and 5 stay in the background (below 3 × the median): the physics columns
+    rng = np.random.default_rng(7)
+    d = np.array([1_000.0, 9_000.0, 21_000.0, 30_000.0, 30_050.0, 44_000.0])
+    a = np.abs(rng.normal(2.0, 0.3, (6, 6))) * np.linspace(1, 30, 6)[:, None]
+    a[:, [2, 4]] = 0.05
+    rate = np.array([0.1, -0.2, 0.3, 0.0, 1e3, 0.05])
+    u = np.array([0.0, 10.0, 5e3, 1e5, 3e6])
+    new, old = mc.shape_deltas(d, a, rate), _old_shape_deltas(d, a, rate)
+    assert new.keys() == old.keys() and set(new) == set(mc.SHAPES)
+    assert not mc.signal_orders(a)[[2, 4]].any()
+    for s in new:
+        assert np.array_equal(new[s](u), old[s](u)), s
+
+
+def test_clip_is_np_clip_nan_and_infinities_included():
+    v = np.array([-np.inf, -1e9, -400.0, -3.5, 0.0, -0.0, 399.9, 400.0, 1e300, np.inf, np.nan])
+    want = np.clip(v, -400.0, 400.0)
+    got = shp._clip_delta(v.copy())
+    assert np.array_equal(got, want, equal_nan=True)
+    assert np.array_equal(np.signbit(got), np.signbit(want))
