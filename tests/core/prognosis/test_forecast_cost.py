@@ -74,11 +74,13 @@ def _old_oor_basis(start):
     return tr.OorBasis(p0.reshape(-1), basis.reshape(n_max, -1), x0.shape[0], p0.shape[-1])
 
 
-def _old(monkeypatch):
+def _old(monkeypatch, *, basis: bool = False):
+    """The exact cuts undone (and, with *basis*, the OOR basis by cosines again)."""
     monkeypatch.setattr(mc, "shape_deltas", _old_shape_deltas)
     monkeypatch.setattr(shp, "_clip_delta", _old_clip)
     monkeypatch.setattr(fmod, "_GridOffsets", _OldGridOffsets)
-    monkeypatch.setattr(fmod, "oor_basis", _old_oor_basis)
+    if basis:
+        monkeypatch.setattr(fmod, "oor_basis", _old_oor_basis)
 
 
 @pytest.fixture(scope="module")
@@ -94,20 +96,26 @@ def _fleet(histories, **kw):
     )[0]
 
 
-def _same(a, b, path=""):
-    """Equal float for float (NaN equal to NaN), recursively."""
+def _same(a, b, path="", rel=0.0):
+    """Equal float for float (NaN equal to NaN), recursively; with *rel*, floats (and
+    float arrays) to that relative tolerance."""
     if isinstance(a, dict):
         assert a.keys() == b.keys(), path
         for k in a:
-            _same(a[k], b[k], f"{path}.{k}")
+            _same(a[k], b[k], f"{path}.{k}", rel)
     elif isinstance(a, (list, tuple)):
         assert len(a) == len(b), path
         for i, (x, y) in enumerate(zip(a, b, strict=True)):
-            _same(x, y, f"{path}[{i}]")
+            _same(x, y, f"{path}[{i}]", rel)
     elif isinstance(a, np.ndarray):
-        assert np.array_equal(a, b, equal_nan=True), path
+        if rel and a.dtype.kind == "f":
+            np.testing.assert_allclose(a, b, rtol=rel, atol=0, equal_nan=True, err_msg=path)
+        else:
+            assert np.array_equal(a, b, equal_nan=True), path
     elif isinstance(a, float) and a != a:
         assert b != b, path
+    elif rel and isinstance(a, float):
+        assert a == pytest.approx(b, rel=rel, abs=0), path
     else:
         assert a == b, path
 
@@ -171,3 +179,34 @@ def test_clip_is_np_clip_nan_and_infinities_included():
     got = shp._clip_delta(v.copy())
     assert np.array_equal(got, want, equal_nan=True)
     assert np.array_equal(np.signbit(got), np.signbit(want))
+
+
+def test_oor_basis_equals_the_cosines_to_rounding():
+    """c_n(θ) by the recurrence of e^{inθ} against (2/N)|X_n| cos(nθ + arg X_n): equal to
+    ≈ 1e-14 of the largest |c_n| (the cosines' own argument nθ is rounded to ≈ n·2π·ε); p₀
+    the same array. Cases: one track of a device profile, 3 tracks and 60 orders, a long
+    profile kept at every 3rd angle (stride) with 100 orders (six re-seeds)."""
+    for t, n, j in ((1, 2792, 40), (3, 2700, 60), (2, 9001, 100)):
+        x0 = np.fft.rfft(np.random.default_rng(t).normal(size=(t, n)) * 10.0)
+        start = tr.StartProfile(np.arange(1, j + 1), np.ones(j), np.ones(j), x0, n, 0.45)
+        new, old = tr.oor_basis(start), _old_oor_basis(start)
+        assert np.array_equal(new.p0, old.p0)
+        assert (new.n_tracks, new.n_kept) == (old.n_tracks, old.n_kept)
+        assert new.basis.shape == old.basis.shape
+        assert np.abs(new.basis - old.basis).max() <= 2e-13 * np.abs(old.basis).max()
+
+
+def test_fleet_forecasts_with_the_cosine_basis_agree_to_1e_12(histories, monkeypatch):
+    """The whole forecast with the OOR basis by cosines (as before): every number within
+    1e-12 relative (the EN 15313 crossings, the OOR trajectory), every level equal."""
+    new = _fleet(histories, shapes=True)
+    with monkeypatch.context() as m:
+        _old(m, basis=True)
+        old = _fleet(histories, shapes=True)
+    crossed = 0
+    for key in new:
+        _same(_raw(new[key]), _raw(old[key]), key, rel=1e-12)
+        t_new, t_old = new[key].trajectory, old[key].trajectory
+        assert np.array_equal(t_new.level_db, t_old.level_db)
+        crossed += new[key].thresholds[-1].distance_km is not None
+    assert crossed >= 3
