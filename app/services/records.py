@@ -162,7 +162,7 @@ def correct_record(
         new_mileage = record.mileage_km if mileage_km is None else mileage_km
         if measured_at is not None:
             check_not_future(measured_at, "measured_at", settings)
-        check_mileage(
+        marks = check_mileage(
             session, wheel.id, new_at, new_mileage, settings, exclude=(record_type(record), rid)
         )
         setattr(record, _time_attr(record), new_at)
@@ -174,9 +174,7 @@ def correct_record(
         if restore and record.withdrawn_at is not None:
             record.withdrawn_at = None
             action = "restore"
-        record.mileage_since_reprofiling_km = repo.mileage_since_reprofiling(
-            session, wheel.id, new_mileage
-        )
+        record.mileage_since_reprofiling_km = marks.since(new_mileage)
         record.revision = record.revision + 1
         _audit(session, record, wheel, action, key_id=key_id, before=before, reason=reason)
         _refresh(session, settings, wheel, *(() if wheel is old_wheel else (old_wheel,)))

@@ -70,10 +70,9 @@ class Neighbour:
     mileage_km: float
 
 
-@functools.cache
-def _neighbour_statements():
+def _measurements_of_wheel():
+    """The wheel's active measurements (kind, id, at, mileage_km), less the excluded one."""
     wheel_id = bindparam("wheel_id", type_=Integer)
-    at = bindparam("at", type_=UTCDateTime())
     ex_kind, ex_id = bindparam("ex_kind", type_=String), bindparam("ex_id", type_=Integer)
     parts = []
     for kind, model, col in (
@@ -92,7 +91,14 @@ def _neighbour_statements():
                 ~((literal(kind) == ex_kind) & (model.id == ex_id)),
             )
         )
-    m = union_all(*parts).subquery()
+    return union_all(*parts).subquery()
+
+
+@functools.cache
+def _neighbour_statements():
+    wheel_id = bindparam("wheel_id", type_=Integer)
+    at = bindparam("at", type_=UTCDateTime())
+    m = _measurements_of_wheel()
     start = (
         select(func.max(Reprofiling.done_at))
         .where(Reprofiling.wheel_id == wheel_id, Reprofiling.done_at <= at)
@@ -118,17 +124,49 @@ def _neighbour_statements():
     return prev, nxt
 
 
+@functools.cache
+def _neighbour_pair_statement(has_start: bool, has_end: bool):
+    """Both neighbours in one round trip, the interval's bounds given (``start``, ``end``:
+    the re-profiling dates around ``at``, from :func:`~.wheels.reprofiling_marks`)."""
+    at = bindparam("at", type_=UTCDateTime())
+    m = _measurements_of_wheel()
+    prev = select(literal(0).label("side"), m).where(m.c.at < at)
+    if has_start:
+        prev = prev.where(m.c.at >= bindparam("start", type_=UTCDateTime()))
+    nxt = select(literal(1).label("side"), m).where(m.c.at > at)
+    if has_end:
+        nxt = nxt.where(m.c.at < bindparam("end", type_=UTCDateTime()))
+    prev = prev.order_by(m.c.at.desc(), m.c.mileage_km.desc()).limit(1).subquery()
+    nxt = nxt.order_by(m.c.at, m.c.mileage_km).limit(1).subquery()
+    return union_all(select(prev), select(nxt))
+
+
 def mileage_neighbours(
-    session: Session, wheel_id: int, at: datetime, exclude: tuple[str, int] | None = None
+    session: Session,
+    wheel_id: int,
+    at: datetime,
+    exclude: tuple[str, int] | None = None,
+    *,
+    bounds: tuple[datetime | None, datetime | None] | None = None,
 ) -> tuple[Neighbour | None, Neighbour | None]:
     """(previous, next) active measurement of the wheel strictly before and after *at* (equal
     times are not ordered, so not compared; profiles and
     recordings alike), both within the re-profiling interval that contains *at* (intervals
     are bounded by the re-profiling dates); *exclude* = (kind, id) leaves one record out
-    (the one being corrected)."""
-    prev, nxt = _neighbour_statements()
+    (the one being corrected). *bounds*: the interval's (start, end) re-profiling dates when
+    the caller has them (:class:`~.wheels.ReprofilingMarks`): then one round trip for both
+    neighbours instead of two, each with the bounds' subqueries."""
     kind, rid = exclude or ("", 0)
     params = {"wheel_id": wheel_id, "at": at, "ex_kind": kind, "ex_id": rid}
+    if bounds is not None:
+        start, end = bounds
+        stmt = _neighbour_pair_statement(start is not None, end is not None)
+        found: list[Neighbour | None] = [None, None]
+        params |= {k: v for k, v in (("start", start), ("end", end)) if v is not None}
+        for row in session.execute(stmt, params):
+            found[row.side] = Neighbour(row.kind, row.id, row.at, row.mileage_km)
+        return found[0], found[1]
+    prev, nxt = _neighbour_statements()
     out = []
     for stmt in (prev, nxt):
         row = session.execute(stmt, params).first()

@@ -16,6 +16,7 @@ from app.schemas.common import MAX_ID, TRAINSET_PATTERN
 __all__ = [
     "MAX_ID",
     "TRAINSET_RE",
+    "ReprofilingMarks",
     "WheelPosition",
     "all_wheels",
     "count_cars_of_trainset",
@@ -32,6 +33,7 @@ __all__ = [
     "list_wheels",
     "mileage_since_reprofiling",
     "record_for_write",
+    "reprofiling_marks",
     "reprofilings_around",
     "wheel_for_write",
     "wheels_by_ids",
@@ -218,6 +220,46 @@ def mileage_since_reprofiling(session: Session, wheel_id: int, mileage_km: float
         )
     )
     return None if rp is None else mileage_km - rp
+
+
+@dataclass(frozen=True)
+class ReprofilingMarks:
+    """A wheel's re-profilings as ``(id, done_at, mileage_km)`` rows (one round trip:
+    :func:`reprofiling_marks`), with the lookups an upload's mileage check and its record's
+    mileage since re-profiling need — the same answers as :func:`reprofilings_around`,
+    :func:`last_reprofiling` and :func:`mileage_since_reprofiling` (a wheel has a handful of
+    re-profilings, so one read of all of them replaces four queries)."""
+
+    rows: tuple
+
+    def done_at_or_before(self, at: datetime):
+        """The latest re-profiling done at or before *at* (None if none)."""
+        rows = [r for r in self.rows if r.done_at <= at]
+        return max(rows, key=lambda r: (r.done_at, r.id)) if rows else None
+
+    def first_after(self, at: datetime):
+        """The first re-profiling done after *at* (None if none)."""
+        rows = [r for r in self.rows if r.done_at > at]
+        return min(rows, key=lambda r: (r.done_at, r.id)) if rows else None
+
+    def last_at_mileage(self, mileage_km: float):
+        """The latest re-profiling at or before *mileage_km* (by mileage, then id)."""
+        rows = [r for r in self.rows if r.mileage_km <= mileage_km]
+        return max(rows, key=lambda r: (r.mileage_km, r.id)) if rows else None
+
+    def since(self, mileage_km: float) -> float | None:
+        """*mileage_km* minus the latest re-profiling mileage at or before it (None if
+        none), as :func:`mileage_since_reprofiling`."""
+        rp = self.last_at_mileage(mileage_km)
+        return None if rp is None else mileage_km - rp.mileage_km
+
+
+def reprofiling_marks(session: Session, wheel_id: int) -> ReprofilingMarks:
+    """Every re-profiling of the wheel as ``(id, done_at, mileage_km)`` (one round trip)."""
+    stmt = select(Reprofiling.id, Reprofiling.done_at, Reprofiling.mileage_km).where(
+        Reprofiling.wheel_id == wheel_id
+    )
+    return ReprofilingMarks(tuple(session.execute(stmt)))
 
 
 def reprofilings_around(

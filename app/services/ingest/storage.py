@@ -210,8 +210,8 @@ def write_new(
     fields, blob, store, key = _file_first(settings, model, fields)
     with writing(session):
         wheel = _wheel(session, wheel_id, pos)
-        check_mileage(session, wheel.id, meta.measured_at, meta.mileage_km, settings)
-        since = repo.mileage_since_reprofiling(session, wheel.id, meta.mileage_km)
+        marks = check_mileage(session, wheel.id, meta.measured_at, meta.mileage_km, settings)
+        since = marks.since(meta.mileage_km)
         record = model(wheel=wheel, mileage_since_reprofiling_km=since, **fields)
         try:
             session.add(record)

@@ -291,15 +291,25 @@ def check_mileage(
     *,
     exclude: tuple[str, int] | None = None,
     date_field: str = "measured_at",
-) -> None:
+) -> repo.ReprofilingMarks:
     """422 naming ``mileage_km`` when *mileage_km* at time *at* is implausible beside the
     wheel's active measurements of the same re-profiling interval: lower than the one
     measured before it (or higher than the one measured after it) by more than
     ``mileage_tolerance_km``, or more than ``mileage_max_jump_km`` away from either; or
     below the mileage of the latest re-profiling done before *at* by more than the
     tolerance. 422 naming *date_field* when *at* predates a re-profiling whose mileage
-    *mileage_km* exceeds by more than the tolerance."""
-    prev, nxt = repo.mileage_neighbours(session, wheel_id, at, exclude)
+    *mileage_km* exceeds by more than the tolerance.
+
+    Returns the wheel's re-profilings (:class:`~app.db.repositories.ReprofilingMarks`, read
+    once here: the caller derives the record's mileage since re-profiling from them). Two
+    round trips: the re-profilings, then both neighbours."""
+    marks = repo.reprofiling_marks(session, wheel_id)
+    rp_before, rp_after = marks.done_at_or_before(at), marks.first_after(at)
+    bounds = (
+        None if rp_before is None else rp_before.done_at,
+        None if rp_after is None else rp_after.done_at,
+    )
+    prev, nxt = repo.mileage_neighbours(session, wheel_id, at, exclude, bounds=bounds)
     tol, jump = s.mileage_tolerance_km, s.mileage_max_jump_km
     problems = []
 
@@ -330,7 +340,6 @@ def check_mileage(
                 f"{mileage_km:.0f} km: more than {jump:g} km (WHEELPOLY_MILEAGE_MAX_JUMP_KM)"
             )
     # a measurement taken after a re-profiling cannot read less than the odometer did then
-    rp_before, _ = repo.reprofilings_around(session, wheel_id, at)
     if rp_before is not None and mileage_km < rp_before.mileage_km - tol:
         problems.append(
             f"{mileage_km:.0f} km is below the mileage of the earlier re-profiling "
@@ -341,7 +350,7 @@ def check_mileage(
     # forecast and mileage_since_reprofiling_km assign intervals by mileage, so such a record
     # would drive the new interval's alarm with its old date (issue 16: a profile PATCHed to
     # 2020-01-01 on a wheel re-profiled 2026-07-20 gave a plan date of 2020-01-01)
-    rp_under = repo.last_reprofiling(session, wheel_id, mileage_km - tol)
+    rp_under = marks.last_at_mileage(mileage_km - tol)
     date_problem = None
     if rp_under is not None and rp_under.done_at > at:
         date_problem = (
@@ -363,3 +372,4 @@ def check_mileage(
             title="Implausible mileage" if problems else "Implausible date",
             errors=errors,
         )
+    return marks
