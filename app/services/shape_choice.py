@@ -28,6 +28,7 @@ Cost: seven backtests of the histories, ≈ 7 × 25 ms CPU per history (≈ 35 s
 from __future__ import annotations
 
 import dataclasses
+import logging
 from typing import Any
 
 import numpy as np
@@ -46,6 +47,8 @@ __all__ = [
     "current_choice",
     "run_choice",
 ]
+
+log = logging.getLogger(__name__)
 
 #: Most wheels whose periods one choice reads (evenly spread by id): bounds the request's
 #: reads on a national fleet (a period is ~10 profiles' analyses).
@@ -67,8 +70,19 @@ def candidate_shapes(session: Session, s: Settings) -> str:
     spec = (s.forecast_shapes or "").strip()
     if spec.lower() != AUTO:
         return spec
+    from wheelpoly_core.errors import InvalidInput
+    from wheelpoly_core.prognosis.model_choice import shape_set
+
     row = repo.latest_shape_choice(session)
-    return row.shapes if row is not None else "all"
+    if row is None:
+        return "all"
+    try:  # a choice stored by another version may name a shape this one does not know
+        shape_set(row.shapes)
+    except InvalidInput:
+        log.warning("stored shape choice %s names unknown shapes (%s): all shapes weighed",
+                    row.id, row.shapes)  # fmt: skip
+        return "all"
+    return row.shapes
 
 
 def choice_doc(row: ShapeChoice) -> dict[str, Any]:

@@ -136,3 +136,18 @@ def test_no_history_reaching_the_alarm_is_a_422(app, client, auth, monkeypatch):
     assert r.status_code == 422
     body = r.json()
     assert "reaches the 30 dB alarm" in body["detail"] and body["errors"][0]["field"] == "histories"
+
+
+def test_a_stored_choice_with_an_unknown_shape_falls_back_to_all(app, client, auth):
+    """A row written by another version (a shape this one does not know) must not break
+    the forecasts: every shape is weighed, the row stays for the audit trail."""
+    from app.db import repositories as repo
+    from app.services.shape_choice import candidate_shapes
+    from wheelpoly_core.prognosis.model_choice import SHAPES
+
+    with app.state.sessionmaker() as s:
+        repo.add_shape_choice(s, shapes="recent,sawtooth", chosen=True, meets_targets=True,
+                              reason="by hand", n_histories=1, n_scored=1, evidence={})  # fmt: skip
+        s.commit()
+        assert candidate_shapes(s, app.state.settings) == "all"
+    assert _get(client, auth).json()["effective_shapes"] == list(SHAPES)
