@@ -79,6 +79,8 @@ NAMES = {
     "rm_law_central": "`wheelpoly --shapes rm_law` (the study's law per order), central",
     "auto_central": "`wheelpoly` with the fleet's own choice (`auto`), central crossing",
     "auto_recommended": "`wheelpoly` with the fleet's own choice, recommendation (r = 5 %)",
+    "auto_service_recommended": "`wheelpoly` with the fleet's own choice, recommendation "
+    "(r = 10 %, the default)",
     "last_two_points": "line through the last two points",
     "least_squares_db": "least-squares line of the band maximum (dB vs km)",
     "exponential_um": "exponential fit of the amplitude (µm)",
@@ -165,6 +167,10 @@ def main() -> None:
             runs[f"{label}_auto"] = skill.backtest_histories(
                 hs, growth, truth=truth, limits=limits, risk=RISK, shapes=choice.shapes, **split
             )
+            runs[f"{label}_auto_service"] = skill.backtest_histories(
+                hs, growth, truth=truth, limits=limits, risk=SERVICE_RISK,
+                shapes=choice.shapes, **split,
+            )  # fmt: skip
         check = None
         if args.truth_check:
             past, past_truth = _folder(Path(tmp), args.per_family, args.seed, True)
@@ -199,6 +205,9 @@ def main() -> None:
         ]
         run.forecasters["physics_central"] = runs[lbl + "_physics"].forecasters["wheelpoly"]
         run.forecasters["physics_recommended"] = runs[lbl + "_physics"].forecasters[
+            "wheelpoly_recommended"
+        ]
+        run.forecasters["auto_service_recommended"] = runs[lbl + "_auto_service"].forecasters[
             "wheelpoly_recommended"
         ]
         for shape in (*ONE_SHAPE, "auto"):
@@ -296,12 +305,24 @@ def main() -> None:
         f"{_pct(pa.coverage)} (all) — "
         f"{ok(min(p3.coverage, pa.coverage) >= 0.80)}"
     )
-    b3, ba = p3.beyond_correct_share, pa.beyond_correct_share
-    print(
-        f"- 'not within the horizon' right in ≥ 90 % of such answers: {_pct(b3)} of "
-        f"{p3.n_beyond + p3.n_missed} (k = 3), {_pct(ba)} of {pa.n_beyond + pa.n_missed} "
-        f"(all) — {ok(all(v is None or v >= 0.9 for v in (b3, ba)))}"
-    )
+    # the product says "no alarm within the horizon" (health reason, plan, CLI) only when its
+    # recommendation is null, i.e. when the band's early end is beyond the horizon too; a
+    # central estimate beyond the horizon with a finite early end is said as "may be reached
+    # from <early end>" (app/services/health.py), so the statement is the recommendation's
+    for key, lbl in (("wheelpoly_recommended", "default shapes, r = 5 %"),
+                     ("service_recommended", "default shapes, r = 10 %"),
+                     ("auto_recommended", "the fleet's own choice, r = 5 %"),
+                     ("auto_service_recommended", "the fleet's own choice, r = 10 %"),
+                     ("wheelpoly", "default shapes, central crossing (not a statement the "
+                                   "product makes; for reference)")):  # fmt: skip
+        x3, xa = k3.forecasters[key], al.forecasters[key]
+        b3, ba = x3.beyond_correct_share, xa.beyond_correct_share
+        print(
+            f"- 'not within the horizon' right in ≥ 90 % of such answers ({lbl}): "
+            f"{x3.n_beyond} of {x3.n_beyond + x3.n_missed} (k = 3), {xa.n_beyond} of "
+            f"{xa.n_beyond + xa.n_missed} (all) — "
+            f"{ok(all(v is None or v >= 0.9 for v in (b3, ba)))}"
+        )
     for shape in (*ONE_SHAPE, "auto"):  # the same targets for a candidate alone
         c3, ca = k3.forecasters[f"{shape}_central"], al.forecasters[f"{shape}_central"]
         q3, qa = k3.forecasters[f"{shape}_recommended"], al.forecasters[f"{shape}_recommended"]

@@ -68,16 +68,15 @@ def _parts():
 
 
 def run(url: str, tmp: Path, args) -> dict:
+    import fleet_scale as fs
     import httpx
+    from sqlalchemy.orm import Session
 
     import app.api.routes.measurements as route
     import wheelpoly_core.assess as assess
     from app.core.config import Settings
     from app.main import create_app
     from app.services.keys import create_key
-    from sqlalchemy.orm import Session
-
-    import fleet_scale as fs
 
     acc: dict[str, float] = collections.defaultdict(float)
 
