@@ -175,8 +175,10 @@ def main(argv=None) -> int:
           f"(load {load0:.1f}-{os.getloadavg()[0]:.1f})")  # fmt: skip
     for k, v in r["parts"].items():
         print(f"  {k:40s} {v:6.2f} ms")
-    print(f"  {'rest (HTTP, middleware, client)':40s} "
-          f"{r['total'] - sum(v for k, v in r['parts'].items() if not k.startswith(' ')):6.2f} ms")
+    print(
+        f"  {'rest (HTTP, middleware, client)':40s} "
+        f"{r['total'] - sum(v for k, v in r['parts'].items() if not k.startswith(' ')):6.2f} ms"
+    )
     return 0
 
 
