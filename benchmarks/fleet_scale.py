@@ -513,10 +513,12 @@ def one_fleet(n: int, args) -> dict:
             return row
         keys = keys_for(url)
         modes = ("true", "deferred", "false")
-        items = upload_items(n, args.uploads * len(modes))
-        parts = [items[i * args.uploads : (i + 1) * args.uploads] for i in range(len(modes))]
+        per = args.uploads + args.upload_warmup
+        items = upload_items(n, per * len(modes))
+        parts = [items[i * per : (i + 1) * per] for i in range(len(modes))]
         for mode, part in zip(modes, parts, strict=True):
             proc, base = start_server(url, tmp, mode)
+            warm, part = part[: args.upload_warmup], part[args.upload_warmup :]
             try:
                 if mode == "true":
                     hc = cursors(base, keys["reader"], "/api/v1/fleet/health")
@@ -531,6 +533,12 @@ def one_fleet(n: int, args) -> dict:
                     row["read_cpu_ms"] = (c1 - c0) * 1e3 / max(1, sum(r.n for r in res))
                     row["health_closed_rate"] = res[2].n / res[2].seconds
                     print(f"server CPU per read {row['read_cpu_ms']:.2f} ms", flush=True)
+                if warm:  # a fresh server's first uploads: connections, statement caches
+                    c0 = cpu_s(proc.pid)
+                    w = asyncio.run(uploads(base, keys["uploader"], warm, f"warm-up, {mode}"))
+                    c1 = cpu_s(proc.pid)
+                    print(w.line(), f"server CPU {(c1 - c0) * 1e3 / max(w.n, 1):.1f} ms/upload "
+                          "(untimed warm-up)", flush=True)  # fmt: skip
                 c0 = cpu_s(proc.pid)
                 up = asyncio.run(uploads(base, keys["uploader"], part, f"uploads, refresh {mode}"))
                 c1 = cpu_s(proc.pid)
@@ -584,6 +592,9 @@ def main(argv=None) -> int:
     ap.add_argument("--trainsets", default="1,16,128",
                     help="comma-separated fleet sizes (1000 is opt-in)")  # fmt: skip
     ap.add_argument("--uploads", type=int, default=150, help="uploads per refresh mode")
+    ap.add_argument("--upload-warmup", type=int, default=16,
+                    help="uploads per fresh server before the timed ones (a fresh server's "
+                    "first uploads open connections and fill statement caches)")  # fmt: skip
     ap.add_argument("--seconds", type=float, default=10.0, help="seconds per read scenario")
     ap.add_argument(
         "--db",
