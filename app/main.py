@@ -62,6 +62,13 @@ def _startup(app: FastAPI) -> None:
         previous.stop()
     app.state.sample_collector = SampleCollector(app.state.sessionmaker, settings)
     app.state.sample_collector.start()  # orphan sample files (first run one interval later)
+    from app.services.shape_choice import ShapeChooser
+
+    previous = getattr(app.state, "shape_chooser", None)
+    if previous is not None:
+        previous.stop()
+    app.state.shape_chooser = ShapeChooser(app.state.sessionmaker, settings)
+    app.state.shape_chooser.start()  # the fleet's shape choice, re-made in the background
     if settings.forecast_on_upload == "deferred":  # refreshes queued before a stop
         from app.services.forecasts import drain_later
 
@@ -107,6 +114,8 @@ async def lifespan(app: FastAPI):
         app.state.runner.shutdown()
         if getattr(app.state, "sample_collector", None) is not None:
             app.state.sample_collector.stop()
+        if getattr(app.state, "shape_chooser", None) is not None:
+            app.state.shape_chooser.stop()
         app.state.engine.dispose()
 
 

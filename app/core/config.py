@@ -176,6 +176,21 @@ class Settings(BaseSettings):
         "quadratic, rm_law, linear_um, recent), e.g. the set that won on the fleet's own "
         "`wheelpoly backtest --histories ... --compare-shapes`.",
     )
+    shape_choice_interval_s: float = Field(
+        86_400.0,
+        ge=0,
+        description="How often the service re-makes the fleet's shape choice by itself [s] "
+        "(0 = only on `POST /api/v1/fleet/shape-choice`): when `forecast_shapes` is `auto` and "
+        "the latest choice is older than this, the comparison runs in the background (first "
+        "run at most 15 min after start) and is stored when enough wheels are scored.",
+    )
+    shape_choice_min_scored: int = Field(
+        10,
+        ge=1,
+        le=1000,
+        description="Fewest wheels crossing the alarm a shape set must be scored on to be "
+        "chosen (the background choice, and the POST's default).",
+    )
     forecast_workers: int = Field(
         2, ge=1, le=32, description="Threads of the in-process forecast runner."
     )

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import threading
 from typing import Any
 
 import numpy as np
@@ -42,6 +43,7 @@ from app.db.session import writing
 __all__ = [
     "DEFAULT_MAX_HISTORIES",
     "MAX_SCAN_WHEELS",
+    "ShapeChooser",
     "candidate_shapes",
     "choice_doc",
     "current_choice",
@@ -188,7 +190,7 @@ def run_choice(
             422, f"nothing to choose on: {exc.message}",
             errors=[field_error("histories", "no history with a shown and a hidden part")],
         ) from None  # fmt: skip
-    kw = {} if min_scored is None else {"min_scored": int(min_scored)}
+    kw = {"min_scored": int(s.shape_choice_min_scored if min_scored is None else min_scored)}
     choice = sc.choose_shape_set(rows, **kw)
     evidence = {
         "split": split,
@@ -198,7 +200,8 @@ def run_choice(
         "n_wheels": n_wheels,
         "n_wheels_read": len(wheels),
         "n_crossing_histories": n_crossing,
-        "min_scored": kw.get("min_scored", sc.MIN_SCORED),
+        "min_scored": kw["min_scored"],
+        "automatic": key_id is None,
         "comparison": [dict(r) for r in choice.comparison],
         "growth": config.to_dict(),
     }
@@ -235,3 +238,68 @@ def _clean(obj):
     if isinstance(obj, float) and not np.isfinite(obj):
         return None
     return obj
+
+
+class ShapeChooser:
+    """Re-makes the fleet's shape choice in a daemon thread (module docstring) every
+    ``shape_choice_interval_s``, when ``forecast_shapes`` is ``auto`` and the latest stored
+    choice (by any process) is older than the interval: so the choice follows the fleet's
+    history without a planner's request. The first check runs at most 15 min after the start;
+    a run that finds nothing to choose on (422) or too few scored wheels stores nothing."""
+
+    FIRST_S = 900.0
+
+    def __init__(self, factory, settings: Settings):
+        self.factory = factory
+        self.settings = settings
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def start(self) -> None:
+        if self.settings.shape_choice_interval_s <= 0 or self._thread is not None:
+            return
+        self._thread = threading.Thread(target=self._run, name="shape-chooser", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        wait = min(self.FIRST_S, self.settings.shape_choice_interval_s)
+        while not self._stop.wait(wait):
+            wait = self.settings.shape_choice_interval_s
+            try:
+                self.run_once()
+            except Exception:  # never kill the thread; the next run tries again
+                log.exception("automatic shape choice failed")
+
+    def due(self, session: Session) -> bool:
+        """``auto`` is set and no choice is younger than the interval."""
+        from app.db.base import utcnow
+
+        if (self.settings.forecast_shapes or "").strip().lower() != AUTO:
+            return False
+        row = repo.latest_shape_choice(session)
+        if row is None:
+            return True
+        age = (utcnow() - row.created_at).total_seconds()
+        return age >= self.settings.shape_choice_interval_s
+
+    def run_once(self) -> dict[str, Any] | None:
+        """One check: the choice's document when it ran, None when it was not due or there
+        was nothing to choose on."""
+        from app.core.errors import Problem
+
+        with self.factory() as session:
+            if not self.due(session):
+                return None
+            try:
+                doc, stored = run_choice(session, self.settings)
+            except Problem as exc:
+                log.info("automatic shape choice: %s", exc.detail)
+                return None
+        log.info("automatic shape choice: %s (%s)", doc["choice"]["spec"],
+                 "stored" if stored else doc["choice"]["reason"])  # fmt: skip
+        return doc
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=5)

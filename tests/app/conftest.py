@@ -89,7 +89,9 @@ def db_url(tmp_path_factory) -> str:
 
 @pytest.fixture
 def settings(db_url, tmp_path) -> Settings:
-    return Settings(database_url=db_url, data_dir=tmp_path / "data", max_upload_bytes=2_000_000)
+    # no background shape choice: it would change the forecasts' shapes in the middle of a test
+    return Settings(database_url=db_url, data_dir=tmp_path / "data", max_upload_bytes=2_000_000,
+                    shape_choice_interval_s=0)  # fmt: skip
 
 
 def _empty_tables(engine) -> None:

@@ -151,3 +151,40 @@ def test_a_stored_choice_with_an_unknown_shape_falls_back_to_all(app, client, au
         s.commit()
         assert candidate_shapes(s, app.state.settings) == "all"
     assert _get(client, auth).json()["effective_shapes"] == list(SHAPES)
+
+
+def test_the_background_chooser_runs_when_due_and_stores_like_the_post(app, client, auth, fleet):
+    """``ShapeChooser.run_once``: with ``auto`` and no choice younger than the interval it
+    makes the POST's choice (the same rows, no key) and stores it; right after, it is not due;
+    a fixed setting is never re-chosen; a choice older than the interval is due again."""
+    from datetime import timedelta
+
+    from app.db import repositories as repo
+    from app.services.shape_choice import ShapeChooser
+
+    s = app.state.settings
+    s.shape_choice_interval_s, s.shape_choice_min_scored = 3600.0, 3
+    chooser = ShapeChooser(app.state.sessionmaker, s)
+    doc = chooser.run_once()
+    assert doc is not None and doc["adopted"] and doc["automatic"] is True
+    manual = _post(client, auth, adopt="false").json()  # the same comparison, min_scored 3
+    assert doc["choice"] == manual["choice"]
+    with app.state.sessionmaker() as session:
+        rows = repo.list_shape_choices(session)
+        assert len(rows) == 1 and rows[0].created_by_key_id is None
+        assert not chooser.due(session)
+        rows[0].created_at -= timedelta(seconds=3601)  # an hour and a second old
+        session.commit()
+        assert chooser.due(session)
+        s.forecast_shapes = "all"
+        assert not chooser.due(session) and chooser.run_once() is None
+
+
+def test_the_background_chooser_with_nothing_to_choose_on_stores_nothing(app):
+    from app.db import repositories as repo
+    from app.services.shape_choice import ShapeChooser
+
+    chooser = ShapeChooser(app.state.sessionmaker, app.state.settings)
+    assert chooser.run_once() is None  # no wheel at all: the 422 is logged, not raised
+    with app.state.sessionmaker() as session:
+        assert repo.latest_shape_choice(session) is None
