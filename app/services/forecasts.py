@@ -33,6 +33,7 @@ import threading
 from collections import OrderedDict
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
+from itertools import chain
 from typing import Any
 
 import numpy as np
@@ -428,7 +429,10 @@ def resolve_start(inputs: WheelInputs) -> WheelInputs:
         )
         if "track_mm" in arrays:
             kwargs["track_mm"] = arrays["track_mm"]
-        analysis = analyze_profile(RoughnessProfile(**kwargs), radius_m=ref.radius_m)
+        # the forecast starts from the orders and the tracks' profiles: no third-octave bands
+        analysis = analyze_profile(
+            RoughnessProfile(**kwargs), radius_m=ref.radius_m, third_octave=False
+        )
         start = start_profile(analysis)
     except Exception as exc:  # e.g. a partial revolution cannot start a forecast
         return dataclasses.replace(
@@ -639,6 +643,7 @@ def calibration_for(fit, prior):
 
 
 _FLOAT = {float}
+_LIST = {list}
 
 
 def _clean(x):
@@ -652,6 +657,11 @@ def _clean(x):
         # sum of finite floats only sends it down the exact path below)
         if x and set(map(type, x)) == _FLOAT and math.isfinite(sum(x)):
             return list(x)
+        # a matrix of such columns (the trajectory's levels): the same check in one pass
+        if x and set(map(type, x)) == _LIST:
+            flat = chain.from_iterable(x)
+            if set(map(type, flat)) <= _FLOAT and math.isfinite(sum(chain.from_iterable(x))):
+                return [list(r) for r in x]
         return [_clean(v) for v in x]
     if t is dict:
         return {str(k): _clean(v) for k, v in x.items()}

@@ -210,3 +210,23 @@ def test_fleet_forecasts_with_the_cosine_basis_agree_to_1e_12(histories, monkeyp
         assert np.array_equal(t_new.level_db, t_old.level_db)
         crossed += new[key].thresholds[-1].distance_km is not None
     assert crossed >= 3
+
+
+@pytest.mark.parametrize("tracks", [1, 3])
+def test_start_without_third_octave_bands_is_the_same_start(tracks):
+    """The worker analyses the latest profile without its third-octave bands (the forecast
+    never reads them): the start — orders, levels, the tracks' spectra, angles, radius — is
+    the one of the full analysis, array for array."""
+    from wheelpoly_core.analysis import analyze_profile
+    from wheelpoly_core.profiles import make_profile
+
+    w = syn.synthetic_wheels(1, seed=11, families=("rm_law",))[0]
+    x, r = syn.profile_samples(w, len(w.mileage_km) - 1)
+    rng = np.random.default_rng(3)
+    rr = np.stack([r + rng.normal(0, 0.3, r.size) for _ in range(tracks)]) if tracks > 1 else r
+    kw = {"track_mm": np.arange(tracks) * 10.0} if tracks > 1 else {}
+    p = make_profile(x, rr, **kw)
+    full = tr.start_profile(analyze_profile(p, radius_m=w.radius_m))
+    lean = tr.start_profile(analyze_profile(p, radius_m=w.radius_m, third_octave=False))
+    for f in dataclasses.fields(full):
+        assert np.array_equal(getattr(full, f.name), getattr(lean, f.name)), f.name
