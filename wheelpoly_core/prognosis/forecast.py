@@ -498,13 +498,19 @@ def _mixture(lm: LevelModel, band_idx: np.ndarray, plan, risk: float):
     def physics(u, rate=rate):
         return np.multiply.outer(np.asarray(u, dtype=float) / 1e3, rate)
 
-    comps = tuple(
-        (float(v), physics if s == "physics" else plan.deltas[s])
-        for s, v in w.items()
-        if v > 0 and (s == "physics" or s in plan.deltas)
-    )
+    names = [s for s, v in w.items() if v > 0 and (s == "physics" or s in plan.deltas)]
+    comps = tuple((float(w[s]), physics if s == "physics" else plan.deltas[s]) for s in names)
     if not comps:
-        comps = ((1.0, physics),)
+        names, comps = ["physics"], ((1.0, physics),)
+    batch = None
+    fitted = [s for s in names if s != "physics"]
+    at = getattr(plan.deltas, "at", None)
+    if fitted and at is not None:  # every component at a probe in one pass, the same values
+
+        def batch(u):
+            vs = iter(at(u, fitted))
+            return [physics(u) if s == "physics" else next(vs) for s in names]
+
     conf = plan.conformal(risk)
     doc = plan.to_dict()
     cov = 1.0 - 2.0 * risk
@@ -527,7 +533,7 @@ def _mixture(lm: LevelModel, band_idx: np.ndarray, plan, risk: float):
     shown = ", ".join(f"{s} {v:.2f}" for s, v in sorted(w.items(), key=lambda kv: -kv[1]) if v)
     notes.append(f"growth shapes ({plan.weights.source}): {shown}")
     doc["notes"] = notes
-    mix = MixtureLevelModel(lm, band_idx, comps, float(w.get("physics", 0.0)), conf)
+    mix = MixtureLevelModel(lm, band_idx, comps, float(w.get("physics", 0.0)), conf, batch)
     return mix, doc
 
 

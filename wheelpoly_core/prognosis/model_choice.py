@@ -53,6 +53,7 @@ is Σ w_s (L₀ + Δ_s).
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -214,37 +215,57 @@ def _levels(amplitude_um: np.ndarray) -> np.ndarray:
     return 20.0 * np.log10(np.maximum(np.asarray(amplitude_um, dtype=float), 1e-6) / _SQRT2)
 
 
-def shape_deltas(distance_km, amplitude_um, physics_rate, shapes=SHAPES):
+class ShapeDeltas(dict):
+    """What :func:`shape_deltas` returns: dict shape → callable u_km (P,) → Δ (P, J) [dB],
+    and :meth:`at`, several shapes at one u in one pass (the column u/10³ and the physics
+    columns of the orders below the background computed once, not once per shape)."""
+
+    def __init__(self, rate: np.ndarray, fits, rest: np.ndarray):
+        super().__init__()
+        self.rate, self.fits, self.rest = rate, fits, rest
+
+    def physics(self, u) -> np.ndarray:
+        """(u/10³)·(m g_j) [dB], (P, J)."""
+        return np.multiply.outer(np.asarray(u, dtype=float) / 1e3, self.rate)
+
+    def _shaped(self, name: str, u) -> np.ndarray:
+        v = self.fits[name](u)
+        if self.rest.size:
+            v[:, self.rest] = np.multiply.outer(
+                np.asarray(u, dtype=float) / 1e3, self.rate[self.rest]
+            )
+        return v
+
+    def at(self, u_km, names) -> list[np.ndarray]:
+        """[Δ_s(u) for s in names] (each a fresh array), the values the callables give."""
+        fitted = [s for s in names if s != "physics"]
+        vs = dict(zip(fitted, self.fits.at(u_km, fitted), strict=True)) if fitted else {}
+        if "physics" in names or (fitted and self.rest.size):
+            phys = self.physics(u_km)
+            if fitted and self.rest.size:
+                cols = phys[:, self.rest]
+                for v in vs.values():
+                    v[:, self.rest] = cols
+        return [phys.copy() if s == "physics" else vs[s] for s in names]
+
+
+def shape_deltas(distance_km, amplitude_um, physics_rate, shapes=SHAPES) -> ShapeDeltas:
     """dict shape → callable u_km (P,) → Δ (P, J) [dB] of the band orders, fitted on the
     profiles given (module docstring): ``physics`` at *physics_rate* m·g_j [dB per 1 000 km]
-    (J,), the fitted shapes on the signal orders (the others at the physics rate)."""
+    (J,), the fitted shapes on the signal orders (the others at the physics rate); a
+    :class:`ShapeDeltas` (its ``at`` evaluates several at once)."""
     rate = np.asarray(physics_rate, dtype=float)
-
-    def physics(u):
-        return np.multiply.outer(np.asarray(u, dtype=float) / 1e3, rate)
-
-    out = {"physics": physics} if "physics" in shapes else {}
     sig = signal_orders(amplitude_um)
-    if not sig.any():
-        return out
-    fitted = fit_order_shapes(
-        distance_km, _levels(amplitude_um), [s for s in shapes if s != "physics"]
-    )
-    # the orders below the background follow the physics rate: their columns computed
-    # alone, (u/10³)·(m g_j) for those j only (the same products as the full outer product's)
-    rest = np.flatnonzero(~sig)
-    rest_rate = rate[rest]
-    for name, f in fitted.items():
-        if rest.size == 0:
-            out[name] = f
-            continue
-
-        def shaped(u, f=f):
-            v = f(u)
-            v[:, rest] = np.multiply.outer(np.asarray(u, dtype=float) / 1e3, rest_rate)
-            return v
-
-        out[name] = shaped
+    fits = {}
+    if sig.any():
+        fits = fit_order_shapes(
+            distance_km, _levels(amplitude_um), [s for s in shapes if s != "physics"]
+        )
+    out = ShapeDeltas(rate, fits, np.flatnonzero(~sig))
+    if "physics" in shapes:
+        out["physics"] = out.physics
+    for name in fits:
+        out[name] = functools.partial(out._shaped, name)
     return out
 
 
@@ -282,10 +303,9 @@ def skill_records(
         deltas = shape_deltas(d[:t], a[:t], m * g)
         u = d[t:] - d[t - 1]
         row = np.full((u.size, len(SHAPES)), np.nan)
-        for i, s in enumerate(SHAPES):
-            if s in deltas and t >= min_points(s):
-                pred = (lv[t - 1] + deltas[s](u)).max(axis=1)
-                row[:, i] = bmax[t:] - pred
+        cols = [i for i, s in enumerate(SHAPES) if s in deltas and t >= min_points(s)]
+        for i, v in zip(cols, deltas.at(u, [SHAPES[i] for i in cols]), strict=True):
+            row[:, i] = bmax[t:] - (lv[t - 1] + v).max(axis=1)
         hs.append(u)
         es.append(row)
     # at the precision they are stored with (0.1 km, 10⁻⁴ dB): records computed now and

@@ -165,55 +165,78 @@ def fit_order_shapes(distance_km, level_db, shapes=FITTED_SHAPES):
     if y.ndim != 2 or y.shape[0] != k or not np.all(np.isfinite(y)):
         raise InsufficientData("levels must be finite, (K, J)", field="level_db")
     xk = float(x[-1])
-    out = {}
-
+    out = ShapeFits()
     clip = _clip_delta
     rate = _line(x, y)[1]
+    # each shape a function of uu = u/10³ as a column (P, 1) [Mm]: ShapeFits.at evaluates
+    # several at one u with uu computed once (a crossing search evaluates all at each probe)
     for name in shapes:
         if k < _MIN_POINTS[name] or np.ptp(x) == 0:
             continue
         if name == "rate":
-            out[name] = lambda u, r=rate: clip(np.multiply.outer(np.asarray(u) / 1e3, r))
+            out.add(name, lambda uu, r=rate: clip(uu * r))
         elif name == "quadratic":
             c2, c1, _ = np.polyfit(x - xk, y, 2) if k > 3 else _exact_quadratic(x - xk, y)
             vertex = np.where(c2 < 0, -c1 / np.where(c2 < 0, 2 * c2, 1.0), np.inf)
             vertex = np.where(vertex > 0, vertex, np.inf)
 
-            def quad(u, c1=c1, c2=c2, vertex=vertex):
-                uu = np.minimum(np.asarray(u, dtype=float)[:, None] / 1e3, vertex)
+            def quad(uu, c1=c1, c2=c2, vertex=vertex):
+                uu = np.minimum(uu, vertex)
                 return clip(c1 * uu + c2 * uu**2)
 
-            out[name] = quad
+            out.add(name, quad)
         elif name == "rm_law":
             ok = np.all(y > _MIN_RM_LEVEL_DB, axis=0)
             ln_a, ln_b = _line(x, np.log(np.maximum(y, _MIN_RM_LEVEL_DB)), y**2)
             cap = math.log(_MAX_DELTA_DB)
             now = np.exp(np.minimum(ln_a + ln_b * xk, cap))
 
-            def rm(u, ok=ok, ln_a=ln_a, ln_b=ln_b, now=now, rate=rate, cap=cap):
-                uu = np.asarray(u, dtype=float)[:, None] / 1e3
+            def rm(uu, ok=ok, ln_a=ln_a, ln_b=ln_b, now=now, rate=rate, cap=cap):
                 law = np.exp(np.minimum(ln_a + ln_b * (xk + uu), cap)) - now
                 return clip(np.where(ok, law, rate * uu))
 
-            out[name] = rm
+            out.add(name, rm)
         elif name == "linear_um":
             amp = 10.0 ** (np.minimum(y, _MAX_DELTA_DB) / 20.0)  # no overflow
             a0, v = _line(x, amp)
             now = np.maximum(a0 + v * xk, _MIN_AMPLITUDE_UM)
 
-            def lin(u, a0=a0, v=v, now=now):
-                uu = np.asarray(u, dtype=float)[:, None] / 1e3
+            def lin(uu, a0=a0, v=v, now=now):
                 a = np.maximum(a0 + v * (xk + uu), _MIN_AMPLITUDE_UM)
                 return clip(20.0 * np.log10(a / now))
 
-            out[name] = lin
+            out.add(name, lin)
         elif name == "recent":
             last2 = _last_two_groups(x)
             if last2 is None:
                 continue
             r_last = _line(x[last2], y[last2])[1]
-            out[name] = lambda u, r=r_last: clip(np.multiply.outer(np.asarray(u) / 1e3, r))
+            out.add(name, lambda uu, r=r_last: clip(uu * r))
     return out
+
+
+def _column_mm(u_km) -> np.ndarray:
+    """u [km] (P,) as the column uu = u/10³ (P, 1) [Mm] the shape laws are written in (the
+    same quotients as ``np.multiply.outer(u / 1e3, r)`` forms)."""
+    return np.asarray(u_km, dtype=float)[:, None] / 1e3
+
+
+class ShapeFits(dict):
+    """dict shape → callable u_km (P,) → Δ (P, J) [dB] (what :func:`fit_order_shapes`
+    returns), and :meth:`at`: several shapes at one u, its column uu computed once."""
+
+    def __init__(self):
+        super().__init__()
+        self.laws: dict[str, Any] = {}
+
+    def add(self, name: str, law) -> None:
+        self.laws[name] = law
+        self[name] = lambda u, law=law: law(_column_mm(u))
+
+    def at(self, u_km, names) -> list[np.ndarray]:
+        """[Δ_s(u) for s in names], each a fresh array."""
+        uu = _column_mm(u_km)
+        return [self.laws[s](uu) for s in names]
 
 
 def _clip_delta(v: np.ndarray) -> np.ndarray:

@@ -175,6 +175,8 @@ class MixtureLevelModel:
     components: tuple  # ((weight, Δ callable u_km → (P, J)), ...)
     physics_weight: float
     conformal: Any = None
+    #: optional u → [Δ of each component] in one pass (the components' own values)
+    batch: Callable[[np.ndarray], list] | None = field(default=None, repr=False, compare=False)
     _memo: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
@@ -187,7 +189,10 @@ class MixtureLevelModel:
         key = d.tobytes()
         hit = self._memo.get(key)
         if hit is None:
-            parts = [(w, f(d)) for w, f in self.components]
+            if self.batch is None:
+                parts = [(w, f(d)) for w, f in self.components]
+            else:
+                parts = list(zip((w for w, _ in self.components), self.batch(d), strict=True))
             mix = sum(w * v for w, v in parts)
             spread2 = None
             if self.conformal is None:

@@ -6,6 +6,7 @@ formulation before the cuts, kept here as reference functions and patched back i
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -18,19 +19,27 @@ from wheelpoly_core.prognosis import synthetic as syn
 from wheelpoly_core.prognosis import trajectory as tr
 
 
+class _OneByOne(dict):
+    """Shape callables evaluated one by one (``at`` as the loops before the batch)."""
+
+    def at(self, u, names):
+        return [self[s](u) for s in names]
+
+
 def _old_shape_deltas(distance_km, amplitude_um, physics_rate, shapes=mc.SHAPES):
-    """model_choice.shape_deltas before the cut: the physics columns of the orders below the
-    background cut out of the full outer product at every call."""
+    """model_choice.shape_deltas before the cuts: each shape its own callable of u (u/10³
+    formed in each), the physics columns of the orders below the background cut out of
+    the full outer product at every call."""
     rate = np.asarray(physics_rate, dtype=float)
 
     def physics(u):
         return np.multiply.outer(np.asarray(u, dtype=float) / 1e3, rate)
 
-    out = {"physics": physics} if "physics" in shapes else {}
+    out = _OneByOne({"physics": physics} if "physics" in shapes else {})
     sig = mc.signal_orders(amplitude_um)
     if not sig.any():
         return out
-    fitted = shp.fit_order_shapes(
+    fitted = _old_fit_order_shapes(
         distance_km, mc._levels(amplitude_um), [s for s in shapes if s != "physics"]
     )
     for name, f in fitted.items():
@@ -41,6 +50,65 @@ def _old_shape_deltas(distance_km, amplitude_um, physics_rate, shapes=mc.SHAPES)
             return v
 
         out[name] = shaped
+    return out
+
+
+def _old_fit_order_shapes(distance_km, level_db, shapes=shp.FITTED_SHAPES):
+    """shapes.fit_order_shapes before the cuts (each law a function of u itself, np.clip)."""
+    x = np.asarray(distance_km, dtype=float) / 1e3
+    y = np.asarray(level_db, dtype=float)
+    k = x.size
+    xk = float(x[-1])
+    out = {}
+
+    def clip(v):
+        return np.clip(v, -shp._MAX_DELTA_DB, shp._MAX_DELTA_DB)
+
+    rate = shp._line(x, y)[1]
+    for name in shapes:
+        if k < shp._MIN_POINTS[name] or np.ptp(x) == 0:
+            continue
+        if name == "rate":
+            out[name] = lambda u, r=rate: clip(np.multiply.outer(np.asarray(u) / 1e3, r))
+        elif name == "quadratic":
+            c2, c1, _ = np.polyfit(x - xk, y, 2) if k > 3 else shp._exact_quadratic(x - xk, y)
+            vertex = np.where(c2 < 0, -c1 / np.where(c2 < 0, 2 * c2, 1.0), np.inf)
+            vertex = np.where(vertex > 0, vertex, np.inf)
+
+            def quad(u, c1=c1, c2=c2, vertex=vertex):
+                uu = np.minimum(np.asarray(u, dtype=float)[:, None] / 1e3, vertex)
+                return clip(c1 * uu + c2 * uu**2)
+
+            out[name] = quad
+        elif name == "rm_law":
+            ok = np.all(y > shp._MIN_RM_LEVEL_DB, axis=0)
+            ln_a, ln_b = shp._line(x, np.log(np.maximum(y, shp._MIN_RM_LEVEL_DB)), y**2)
+            cap = math.log(shp._MAX_DELTA_DB)
+            now = np.exp(np.minimum(ln_a + ln_b * xk, cap))
+
+            def rm(u, ok=ok, ln_a=ln_a, ln_b=ln_b, now=now, rate=rate, cap=cap):
+                uu = np.asarray(u, dtype=float)[:, None] / 1e3
+                law = np.exp(np.minimum(ln_a + ln_b * (xk + uu), cap)) - now
+                return clip(np.where(ok, law, rate * uu))
+
+            out[name] = rm
+        elif name == "linear_um":
+            amp = 10.0 ** (np.minimum(y, shp._MAX_DELTA_DB) / 20.0)
+            a0, v = shp._line(x, amp)
+            now = np.maximum(a0 + v * xk, shp._MIN_AMPLITUDE_UM)
+
+            def lin(u, a0=a0, v=v, now=now):
+                uu = np.asarray(u, dtype=float)[:, None] / 1e3
+                a = np.maximum(a0 + v * (xk + uu), shp._MIN_AMPLITUDE_UM)
+                return clip(20.0 * np.log10(a / now))
+
+            out[name] = lin
+        elif name == "recent":
+            last2 = shp._last_two_groups(x)
+            if last2 is None:
+                continue
+            r_last = shp._line(x[last2], y[last2])[1]
+            out[name] = lambda u, r=r_last: clip(np.multiply.outer(np.asarray(u) / 1e3, r))
     return out
 
 
@@ -171,6 +239,16 @@ def test_shape_deltas_equal_the_formulation_before_with_background_orders():
     assert not mc.signal_orders(a)[[2, 4]].any()
     for s in new:
         assert np.array_equal(new[s](u), old[s](u)), s
+    names = list(mc.SHAPES)
+    for got, want in zip(new.at(u, names), old.at(u, names), strict=True):
+        assert np.array_equal(got, want)
+    fits, old_fits = shp.fit_order_shapes(d, mc._levels(a)), _old_fit_order_shapes(d, mc._levels(a))
+    assert fits.keys() == old_fits.keys()
+    for s in fits:
+        assert np.array_equal(fits[s](u), old_fits[s](u), equal_nan=True), s
+    at = fits.at(u, list(fits))
+    for s, v in zip(fits, at, strict=True):
+        assert np.array_equal(v, old_fits[s](u), equal_nan=True), s
 
 
 def test_clip_is_np_clip_nan_and_infinities_included():
