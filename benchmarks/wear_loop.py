@@ -17,8 +17,13 @@ With ``--car motor|trailer`` (issue 14): only the loop of that car type (its sce
 default duty cycle at 300 km/h (each iteration's distance split over the modes), beside the
 same car's loop with one coasting condition, so the duty cycle's extra cost shows as a ratio.
 
+With ``--old-vs-new PAIRS``: the study's loop (``--rail-seeds 1``) with the revolutions per
+iteration before 2026-12-21 (``--old-revolutions``, 15) and with today's default (10),
+alternately PAIRS times in one process, each loop's CPU and the pairwise ratio new/old
+(docs/decisions/wear.md, "Revolutions per iteration").
+
 Run:  python benchmarks/wear_loop.py [--iterations 50] [--rail iso3095|none] [--loop-only]
-      [--car motor|trailer]
+      [--car motor|trailer] [--old-vs-new 2]
 """
 
 from __future__ import annotations
@@ -99,14 +104,15 @@ def bench_loop(
     wheels=range(8),
     level0=None,
     duty_cycle=None,
-) -> None:
+    **config,
+) -> tuple[float, object]:
     level0 = LEVEL0_DB if level0 is None else level0
     per_wheel = {
         j: random_profile([level0] * 40, orders=range(1, 41), seed=100 + j) for j in wheels
     }
     prof = initial_profiles(per_wheel)
     cfg = WearLoopConfig(n_iterations=n_iterations, seed=1, wear=wear, duty_cycle=duty_cycle,
-                         rail_wear=RAIL_WEAR)  # fmt: skip
+                         rail_wear=RAIL_WEAR, **config)  # fmt: skip
     rail, rail_name = _rail(scenario, cfg)
     state = start_wear_loop(prof, scenario=scenario, config=cfg, rail_irregularity=rail)
     t0 = time.perf_counter()
@@ -115,7 +121,8 @@ def bench_loop(
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     h = state.history
     print(
-        f"[{label}] {n_iterations}-iteration loop (rail irregularity {rail_name}, rail "
+        f"[{label}] {n_iterations}-iteration loop, {cfg.run_in_revolutions:g} + "
+        f"{cfg.revolutions:g} revolutions (rail irregularity {rail_name}, rail "
         f"{state.scenario.track.rail_length:g} m): wall {wall:.1f} s, "
         f"CPU {cpu:.1f} s, {wall / n_iterations:.3f} s/iteration wall, "
         f"{cpu / n_iterations:.3f} s/iteration CPU (target: 50 iterations <= 30 s CPU), "
@@ -167,6 +174,39 @@ def bench_loop(
         pred = "grow" if np.cos(np.radians(ph)) < 0 else "decay"
         print(f"{n:5d}  {ph:8.1f}°   {pred:>6}     {sl:+.3f}")
     print(f"sign agreement with the force-term prediction: {agree}/{orders.size} orders")
+    return cpu, state
+
+
+def old_vs_new(n_iterations: int, pairs: int, old_revolutions: float) -> None:
+    """The study's loop (as ``--rail-seeds 1``) with the old revolutions per iteration and
+    with the default, alternately in this process (old, new, old, new, …): each loop's CPU
+    and the pairwise ratio new/old (the machine is shared: only the ratios in one run compare
+    the two), then the largest level difference of the rough wheels."""
+    from wheelpoly_core.trainset import car_type
+
+    global RAIL_SEED
+    RAIL_SEED = 1
+    car = car_type("trailer")
+    coast = {"operating": {"traction_per_motored_wheel": 0.0, "motored_axles": []}}
+    new_rev = WearLoopConfig().revolutions
+    cpu = {"old": [], "new": []}
+    states = {}
+    for _ in range(pairs):
+        for name, rev in (("old", old_revolutions), ("new", new_rev)):
+            c, st = bench_loop(car.scenario(), n_iterations, f"{name}: {rev:g} revolutions",
+                               coast, [0, 1], 0.0, revolutions=rev)  # fmt: skip
+            cpu[name].append(c)
+            states[name] = st
+    print(f"\nold ({old_revolutions:g} revolutions) vs new ({new_rev:g}, the default), "
+          f"{n_iterations} iterations, alternating in one process:")  # fmt: skip
+    for i, (a, b) in enumerate(zip(cpu["old"], cpu["new"], strict=True)):
+        print(f"  pair {i + 1}: old {a:.1f} s CPU, new {b:.1f} s CPU, new/old {b / a:.3f}")
+    print(f"  median new/old {np.median(np.array(cpu['new']) / np.array(cpu['old'])):.3f}")
+    lo, ln = states["old"].history["level_db"], states["new"].history["level_db"]
+    for at in sorted({min(10, n_iterations), n_iterations}):
+        d = np.abs(ln[at - 1, :2] - lo[at - 1, :2])
+        print(f"  after {at} iterations: max |level new - old| of 1L, 1R over orders 1-40 "
+              f"{d.max():.3f} dB (10-30: {d[:, 9:30].max():.3f} dB)")  # fmt: skip
 
 
 def main() -> None:
@@ -182,9 +222,21 @@ def main() -> None:
         help="e.g. 1,2,3: the study's loop (coasting trailer, wheelset 1 at 0 dB) once per "
         "rail seed; prints each wheel's dominant order (issue 14: they must not depend on it)",
     )
+    ap.add_argument(
+        "--old-vs-new",
+        type=int,
+        default=0,
+        metavar="PAIRS",
+        help="the study's loop (as --rail-seeds 1) with --old-revolutions and with the "
+        "default revolutions, alternately PAIRS times: CPU of each and the ratio",
+    )
+    ap.add_argument("--old-revolutions", type=float, default=15.0)
     args = ap.parse_args()
     global RAIL, RAIL_WEAR, RAIL_SEED
     RAIL, RAIL_WEAR = args.rail, args.rail_wear
+    if args.old_vs_new:
+        old_vs_new(args.iterations, args.old_vs_new, args.old_revolutions)
+        return
     if args.rail_seeds:
         from wheelpoly_core.trainset import car_type
 

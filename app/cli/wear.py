@@ -77,8 +77,13 @@ def wear_iterate_cmd(
         float, typer.Option("--distance-km", help="Distance per iteration (km).")
     ] = 550.0,
     revolutions: Annotated[
-        float, typer.Option("--revolutions", help="Simulated wheel revolutions per iteration.")
-    ] = 15.0,
+        float | None,
+        typer.Option(
+            "--revolutions",
+            help="Worn wheel revolutions per iteration (default 10; 15 before 2026-12-21, "
+            "converged to the same results, docs/decisions/wear.md).",
+        ),
+    ] = None,
     initial_order: Annotated[
         int | None, typer.Option("--initial-order", help="Polygon order N of the initial wheel.")
     ] = None,
@@ -208,7 +213,7 @@ def wear_iterate_cmd(
                 speed_kmh=speed_kmh,
                 n_iterations=iterations,
                 distance_km=distance_km,
-                revolutions=revolutions,
+                **({} if revolutions is None else {"revolutions": revolutions}),
                 seed=seed,
                 max_step_fraction=max_step_fraction,
                 amplitude_floor_um=amplitude_floor_um,

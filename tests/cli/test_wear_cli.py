@@ -152,3 +152,12 @@ def test_a_measured_rail_file_is_read(tmp_path):
     ) for rail in (str(path), "none")]  # fmt: skip
     ptp = [json.loads(r.stdout)["iterations"][0]["wheels"][4]["rail_wear_ptp_um"] for r in inc]
     assert ptp[0] > 3 * ptp[1] > 0
+
+
+@pytest.mark.parametrize(("given", "expected"), [([], 10.0), (["--revolutions", "15"], 15.0)])
+def test_revolutions_default_to_the_configs_and_the_old_value_stays_reachable(given, expected):
+    # the loop's default (10 since 2026-12-21, docs/decisions/wear.md) unless given
+    res = CliRunner().invoke(cli, ["wear-iterate", "--speed-kmh", "300", "--iterations", "0",
+                                   "--rail-roughness", "none", "--json", *given])  # fmt: skip
+    assert res.exit_code == 0, res.output
+    assert json.loads(res.stdout)["configuration"]["revolutions"] == expected

@@ -2,7 +2,7 @@
 
 One **iteration** i = 1, 2, …:
 
-1. simulate ``run_in_revolutions`` (default 1) + ``revolutions`` (default 15) wheel
+1. simulate ``run_in_revolutions`` (default 1) + ``revolutions`` (default 10) wheel
    revolutions of the coupled vehicle/track model (:func:`wheelpoly_core.sim.simulate`) with
    the current wheel profiles r_j(θ), the running direction s_i, a start position of the car
    relative to the sleepers and wheel angles drawn for this iteration;
@@ -161,8 +161,11 @@ class WearLoopConfig:
     distance_km : float
         Requested distance per iteration D [km] (550).
     revolutions : float
-        Simulated wheel revolutions per iteration (15; a whole number, so that every point
-        of the circumference is rolled over equally often).
+        Worn wheel revolutions per iteration (10; a whole number, so that every point
+        of the circumference is rolled over equally often).  15 before 2026-12-21: the
+        loop's outputs at 10 differ from those at 15 and 30 by less than the stated
+        tolerances (docs/decisions/wear.md, "Revolutions per iteration"; tested), at ~0.6×
+        the CPU; ``revolutions=15`` (CLI ``--revolutions 15``) gives the old loop.
     run_in_revolutions : float
         Revolutions simulated before the worn ones (1.0): the engine starts from the static
         state, not the moving steady state, and its start transient (±500 N at 300 km/h on
@@ -177,8 +180,9 @@ class WearLoopConfig:
         Start offsets are drawn from U[0, spread) [m]; None = one sleeper bay.
     fit_rail_length : bool
         Replace ``track.rail_length`` by the shortest whole number of sleeper bays that holds
-        one run (:func:`fitted_rail`; default True: 85.05 m = 135 bays for 1 + 15
-        revolutions, a one-bay start offset and 10 m end margins, the engine's fold path).
+        one run (:func:`fitted_rail`; default True: 71.19 m = 113 bays for 1 + 10
+        revolutions, a one-bay start offset and 10 m end margins, the engine's fold path;
+        85.05 m = 135 bays for 1 + 15).
         False keeps the scenario's rail.
     max_step_fraction : float
         Step control fraction f (0.2).
@@ -209,7 +213,7 @@ class WearLoopConfig:
     speed_kmh: float = 300.0
     n_iterations: int = 50
     distance_km: float = 550.0
-    revolutions: float = 15.0
+    revolutions: float = 10.0
     run_in_revolutions: float = 1.0
     seed: int = 0
     reverse: bool = True

@@ -60,9 +60,11 @@ def test_library_round_wheel_wear_turned_equals_the_direct_run():
         st.rail_irregularity, st.scenario.track.effective_rail_length, entry["window"]
     )
     res = simulate_run(st.scenario, WheelRoughness(np.zeros((8, 3600)), ang), speed_kmh=300.0,
-                       revolutions=16, start_offset_m=entry["start_offset_m"],
+                       revolutions=cfg.revolutions + cfg.run_in_revolutions,
+                       start_offset_m=entry["start_offset_m"],
                        rail_irregularity=irr)  # fmt: skip
-    direct = run_wear(res, st.scenario, revolutions=15, run_in_revolutions=1.0).depth
+    direct = run_wear(res, st.scenario, revolutions=round(cfg.revolutions),
+                      run_in_revolutions=cfg.run_in_revolutions).depth  # fmt: skip
     r = st.radius
     pattern = profile_spectrum(direct - direct.mean(axis=1, keepdims=True), r)["amplitude_um"]
     diff = profile_spectrum(direct - turned(w0, ang), r)["amplitude_um"]
