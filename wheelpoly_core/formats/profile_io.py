@@ -262,16 +262,20 @@ def _read_numeric(text: str, *, sep: str, names: list[str], decimal: str, skipro
     *names* (missing cells and blank lines come back as NaN for the caller to judge)."""
     import pandas as pd
 
+    # the frame's columns are labelled 0, 1, ... (not *names*): string labels cost pandas an
+    # Arrow-backed string index per call, ≈ 0.6 of a 2 800-row profile's 1.6 ms; the same
+    # C reader and float converter, so the same values
+    cols = list(range(len(names)))
     try:
         df = pd.read_csv(
-            io.StringIO(text), sep=sep, header=None, names=names, skiprows=skiprows,
+            io.StringIO(text), sep=sep, header=None, names=cols, skiprows=skiprows,
             dtype=np.float64, decimal=decimal, skip_blank_lines=False, engine="c",
             keep_default_na=False, na_values=[""], on_bad_lines="error",
             skipinitialspace=True, index_col=False,
         )  # fmt: skip
     except (ValueError, TypeError, pd.errors.ParserError, pd.errors.EmptyDataError):
         return None
-    return [df[c].to_numpy(dtype=np.float64) for c in names]
+    return [df[c].to_numpy(dtype=np.float64) for c in cols]
 
 
 def _slow_rows(body: list[str], data_start: int):
