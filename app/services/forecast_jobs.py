@@ -98,11 +98,14 @@ def estimate_cost_s(session: Session, body: ForecastIn, n_wheels: int) -> tuple[
         n_cars = len({k.rsplit("/", 2)[0] for k in body.wheels})  # "T/car" of "T/car/axle/side"
     else:
         n_cars = repo.count_cars_of_trainset(session, body.trainset)
-    iterations = body.iterations or 50  # WearLoopConfig's defaults
-    revolutions = body.revolutions or 15
+    from wheelpoly_core.wear.iteration import WearLoopConfig
+
+    defaults = WearLoopConfig()  # what the job's loop runs when the request leaves them out
+    iterations = body.iterations or defaults.n_iterations
+    revolutions = body.revolutions or defaults.revolutions
     cost = n_cars * iterations * (revolutions + 1) * FULL_S_PER_CAR_REVOLUTION
     how = (
-        f"{n_cars} cars × {iterations} iterations × ({revolutions} + 1 run-in) revolutions × "
+        f"{n_cars} cars × {iterations} iterations × ({revolutions:g} + 1 run-in) revolutions × "
         f"{FULL_S_PER_CAR_REVOLUTION} s"
     )
     return cost, how

@@ -42,7 +42,21 @@ def _status(factory, jid: int) -> str:
         return s.get(ForecastJob, jid).status
 
 
-FULL_CAR = {"trainset": TRAINSET, "mode": "full", "speed_kmh": 300.0}  # 8 cars × 50 × 16 × 0.5 s
+FULL_CAR = {"trainset": TRAINSET, "mode": "full", "speed_kmh": 300.0}  # 8 cars × 50 × 11 × 0.5 s
+
+
+def test_full_cost_estimate_counts_the_loop_defaults(app, settings):
+    """A full job that leaves iterations and revolutions out runs WearLoopConfig's defaults
+    (50 iterations of 10 worn revolutions + 1 run-in): the estimate counts the same,
+    8 cars × 50 × 11 × 0.5 s = 2 200 s."""
+    from app.schemas.forecasts import ForecastIn
+    from app.services.forecast_jobs import estimate_cost_s
+
+    factory = app.state.sessionmaker
+    load_fleet(factory, settings)
+    with factory() as s:
+        cost, how = estimate_cost_s(s, ForecastIn(**FULL_CAR), 64)
+    assert cost == 8 * 50 * 11 * 0.5 and "(10 + 1 run-in)" in how
 
 
 def test_lane_follows_the_cost_estimate(app, settings):
