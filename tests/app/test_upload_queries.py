@@ -102,3 +102,103 @@ def test_the_mileage_check_refuses_as_before(app):
         marks = check_mileage(session, wheel.id, _day(255), 182_000.0, s)
         assert marks.since(182_000.0) == 32_000.0
         session.rollback()
+
+
+# the analysis JSON encoded once (orjson) --------------------------------------------------
+
+
+def _old_json(obj):
+    from app.services.ingest.storage import json_ready
+
+    return json_ready(obj)
+
+
+def test_json_document_stores_the_values_json_ready_stored():
+    import json
+    import math
+    from enum import IntEnum
+
+    import numpy as np
+
+    from app.db.json_codec import Encoded
+    from app.services.ingest.storage import json_document
+
+    class Level(IntEnum):
+        HIGH = 2
+
+    cases = [
+        {"a": 1, "b": [1.5, -0.0, 1e16, 5e-324, 0.1 + 0.2], "c": None, "d": "µm ✓", "e": True},
+        {"t": (1, 2.5), "nested": [{"x": [[1, 2], [3]]}], "big": 2**70},
+        {"nan": math.nan, "inf": [math.inf, -math.inf], "ok": 1.0},
+        {"np": np.float64(1.25), "arr": np.arange(3.0), "i": np.int64(7)},
+        {"when": datetime(2026, 1, 2, 3, 4, 5, 6, tzinfo=UTC)},
+        {1: "int key", "lvl": Level.HIGH},
+        [],
+        {},
+    ]
+    for obj in cases:
+        column, doc = json_document(obj)
+        old = _old_json(obj)
+        want = json.loads(json.dumps(old))  # what the engine stored and read back
+        text = column.text if type(column) is Encoded else json.dumps(column)
+        assert json.loads(text) == want, obj
+        assert doc == want, obj
+        assert json.dumps(doc) == json.dumps(want)  # same types too (no 1 vs 1.0 drift)
+
+
+def _rows(app, Profile):
+    from sqlalchemy import inspect
+
+    with app.state.sessionmaker() as session:
+        out = []
+        for p in session.query(Profile).order_by(Profile.id):
+            cols = {c.key: getattr(p, c.key) for c in inspect(Profile).mapper.column_attrs}
+            out.append(cols)
+        return out
+
+
+def test_an_upload_stores_and_answers_as_with_the_standard_encoder(app, client, auth, monkeypatch):
+    """The same .dat uploaded with the former encoding (json_ready, the engine's json.dumps)
+    and with the new one: every column of the stored row (but its id and creation time), the
+    response body and the health row are the same values."""
+    from app import demo
+    from app.db.models import WheelHealth
+    from app.services.ingest import storage
+    from tests.app.helpers import form
+
+    model = demo.fleet_model()
+    spec = model.wheels[0]
+    x, r = demo.profile_samples(model, spec, 1)
+    data = demo.profile_bytes(x, r, "dat", demo.profile_metadata(model, spec, 1))
+    fields = form(trainset=spec.trainset, car=spec.car, axle=spec.axle, side=spec.side,
+                  mileage_km=50_000.0, radius_m=spec.radius_m)  # fmt: skip
+    got = {}
+    for name in ("old", "new"):
+        with monkeypatch.context() as m:
+            if name == "old":
+                m.setattr(storage, "json_document", lambda o: (_old_json(o),) * 2)
+            resp = client.post("/api/v1/profiles", files={"file": ("p.dat", data)},
+                               data=fields, headers=auth("uploader"))  # fmt: skip
+        assert resp.status_code == 201, resp.text
+        rows = _rows(app, Profile)
+        assert len(rows) == 1
+        with app.state.sessionmaker() as session:
+            h = session.query(WheelHealth).one()
+            health = (h.status, h.reasons)
+            session.delete(session.get(Profile, rows[0]["id"]))
+            session.commit()
+        body = resp.json()
+        got[name] = (rows[0], body, health)
+    (old_row, old_body, old_h), (new_row, new_body, new_h) = got["old"], got["new"]
+    for k in ("id", "created_at"):
+        old_row.pop(k), new_row.pop(k)
+    assert new_row == old_row
+    assert new_row["analysis"]["orders"]  # a real analysis, not an empty document
+    for k in ("id", "created_at"):
+        old_body.pop(k, None), new_body.pop(k, None)
+    assert new_body == old_body
+    strip = [{**x, "data": {k: v for k, v in x["data"].items() if k != "profile_id"}}
+             for x in old_h[1]]  # fmt: skip
+    assert new_h[0] == old_h[0]
+    assert [{**x, "data": {k: v for k, v in x["data"].items() if k != "profile_id"}}
+            for x in new_h[1]] == strip  # fmt: skip

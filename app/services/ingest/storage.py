@@ -13,13 +13,16 @@ from datetime import UTC, datetime
 from typing import Any
 
 import numpy as np
+import orjson
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
+from sqlalchemy.orm.attributes import set_committed_value
 
 from app.core.config import Settings
 from app.core.errors import TYPE_BASE, Problem, field_error
 from app.db import repositories as repo
 from app.db import samples as codec
+from app.db.json_codec import Encoded
 from app.db.models import Profile, Wheel
 from app.db.sample_files import sample_key, store_for
 from app.db.session import writing
@@ -30,7 +33,14 @@ from app.services.ingest.validation import check_mileage, existing_duplicate
 
 log = logging.getLogger("wheelpoly")
 
-__all__ = ["json_ready", "jsonable", "profile_fields", "recording_fields", "write_new"]
+__all__ = [
+    "json_document",
+    "json_ready",
+    "jsonable",
+    "profile_fields",
+    "recording_fields",
+    "write_new",
+]
 
 
 def _finite_or_none(x) -> float | None:
@@ -74,6 +84,28 @@ def jsonable(obj):
     return str(obj)
 
 
+#: orjson refuses (TypeError) what the standard encoder would refuse too: datetimes,
+#: dataclasses and subclasses of str/int/dict/list go to ``default`` (none: refused)
+_STRICT = orjson.OPT_PASSTHROUGH_DATETIME | orjson.OPT_PASSTHROUGH_DATACLASS
+_STRICT |= orjson.OPT_PASSTHROUGH_SUBCLASS
+
+
+def json_document(obj) -> tuple[Any, Any]:
+    """``(column value, document)`` of a JSON column: *obj* encoded once (orjson, ≈ 20× the
+    standard encoder on a 10 kB analysis) when it holds plain JSON types only, written as it
+    is (:class:`~app.db.json_codec.Encoded`), with the document as stored (the text parsed
+    back: non-finite floats are null, as :func:`jsonable` makes them); otherwise
+    ``jsonable(obj)`` for both (numpy values, datetimes, non-string keys, ...). The stored
+    values are those of :func:`json_ready` either way (test: tests/app/test_upload_queries.py).
+    """
+    try:
+        text = orjson.dumps(obj, option=_STRICT)
+    except TypeError:
+        doc = jsonable(obj)
+        return doc, doc
+    return Encoded(text.decode()), orjson.loads(text)
+
+
 def _common(meta: UploadMeta, metadata: dict, filename: str | None, source_format: str):
     return dict(
         mileage_km=meta.mileage_km,
@@ -95,7 +127,7 @@ def profile_fields(
 ) -> dict[str, Any]:
     """The ``profile`` row's columns from the core's ``ProfileAssessment`` (analysis JSON,
     verdicts, key figures, the effective radius) and the upload."""
-    a = json_ready(assessment.analysis.to_dict())
+    column, a = json_document(assessment.analysis.to_dict())
     return dict(
         measured_at=meta.measured_at.astimezone(UTC),
         **_common(meta, profile.metadata, filename, source_format),
@@ -106,7 +138,7 @@ def profile_fields(
         samples=codec.encode(arrays),
         device_metadata=jsonable(profile.metadata)
         | ({"override_metadata": True} if meta.override_metadata else {}),
-        analysis=a,
+        analysis=column,
         verdicts=assessment.verdicts_dict(),
         dominant_order=a.get("dominant_order"),
         peak_to_peak_um=_finite_or_none(a.get("peak_to_peak_um")),
@@ -141,7 +173,7 @@ def recording_fields(
         content_hash=content_hash,
         samples=codec.encode(arrays),
         device_metadata=device_meta,
-        analysis=json_ready(assessment.analysis.to_dict()),
+        analysis=json_document(assessment.analysis.to_dict())[0],
         rms_max_g=assessment.rms_max_g,
         rms_p99_85_g=assessment.rms_p99_85_g,
         rms_mean_g=assessment.rms_mean_g,
@@ -216,6 +248,9 @@ def write_new(
         try:
             session.add(record)
             session.flush()
+            for name, value in fields.items():  # the row object holds documents again
+                if type(value) is Encoded:
+                    set_committed_value(record, name, orjson.loads(value.text))
             if isinstance(record, Profile):  # the screening forecast first: the health reads it
                 refresh_forecast(
                     session, record.wheel, settings, latest=record, latest_analysis=analysis
