@@ -767,25 +767,40 @@ def step_distance(
     return d, j, float(step_ptp[j] * 1e6), float(amp[j] * 1e6)
 
 
-def _step_ratio(profile: np.ndarray, removed: np.ndarray, config: WearLoopConfig) -> float:
-    """min_j f·max(ptp r_j, a_floor) / ptp(removed_j): ≥ 1 when the step is within bounds."""
-    amp = np.maximum(np.ptp(profile, axis=1), config.amplitude_floor_um * 1e-6)
-    step = np.ptp(removed, axis=1)
-    with np.errstate(divide="ignore"):
-        return float(np.min(np.where(step > 0, config.max_step_fraction * amp / step, np.inf)))
-
-
-def _bounded_distance(profile, removed_at, config: WearLoopConfig, d: float, d_req: float):
+def _bounded_distance(
+    profile, wear_per_m, rail_pattern, length_m: float, config: WearLoopConfig, d: float,
+    d_req: float,
+):  # fmt: skip
     """The distance at which the most limited wheel's step is exactly its bound when the
-    wear is a·D + b·sqrt(D) (incoherent rail wear): bisection in log D between the linear
-    estimate ``d`` and ``d_req`` (the bound holds at neither end exactly), 60 halvings."""
+    wear is a·D + b·sqrt(D/L) (incoherent rail wear; a = ``wear_per_m``, b = ``rail_pattern``,
+    L = ``length_m``): bisection in log D between the linear estimate ``d`` and ``d_req``
+    (the bound holds at neither end exactly), 60 halvings.
+
+    The bound at D is min_j f·max(ptp r_j, a_floor) / ptp(W_j(D)) ≥ 1; the peak-to-peak of
+    the removed step W − min W equals that of W bitwise (x ↦ fl(x − m) is monotonic and
+    fl(m − m) = 0), so W is not shifted, and the profile's term is formed once (the same
+    operations as before: tests/core/wear/test_step_bound.py keeps that formulation)."""
+    allowed = config.max_step_fraction * np.maximum(
+        np.ptp(profile, axis=1), config.amplitude_floor_um * 1e-6
+    )
+    buf = np.empty_like(wear_per_m)
+    tmp = np.empty_like(wear_per_m)
+
+    def within(dist: float) -> bool:
+        np.multiply(wear_per_m, dist, out=buf)
+        np.multiply(rail_pattern, math.sqrt(dist / length_m), out=tmp)
+        np.add(buf, tmp, out=buf)
+        step = np.max(buf, axis=1) - np.min(buf, axis=1)
+        with np.errstate(divide="ignore"):
+            return float(np.min(np.where(step > 0, allowed / step, np.inf))) >= 1.0
+
     d_min = min(config.min_distance_km * 1e3, d_req)
     lo, hi = max(d * 1e-3, d_min), d_req
-    if _step_ratio(profile, removed_at(lo), config) < 1.0:
+    if not within(lo):
         return lo
     for _ in range(60):
         mid = math.sqrt(lo * hi)
-        if _step_ratio(profile, removed_at(mid), config) >= 1.0:
+        if within(mid):
             lo = mid
         else:
             hi = mid
@@ -868,7 +883,7 @@ def _one_iteration(
         state.profile, removed_at(d_req) / d_req, cfg, d_req
     )
     if limiting is not None and np.any(rail_pattern):
-        d = _bounded_distance(state.profile, removed_at, cfg, d, d_req)
+        d = _bounded_distance(state.profile, wear_per_m, rail_pattern, rw.distance_m, cfg, d, d_req)
     removed = removed_at(d)
     new = state.profile - removed
     new = new - new.mean(axis=1, keepdims=True)
