@@ -174,8 +174,9 @@ def _histories_backtest(directory: Path, *, growth, radius_m, hide_last, keep_fi
                         risk=None, shapes=True, compare=False):  # fmt: skip
     from wheelpoly_core.errors import InvalidInput
     from wheelpoly_core.prognosis import skill
+    from wheelpoly_core.prognosis.calibration import DEFAULT_BAND
     from wheelpoly_core.prognosis.model_choice import shape_set
-    from wheelpoly_core.prognosis.shape_choice import choose_shape_set
+    from wheelpoly_core.prognosis.shape_choice import choose_shape_set, coverage_floor
 
     if not directory.is_dir():
         fail(f"--histories: not a directory: {directory}")
@@ -219,7 +220,10 @@ def _histories_backtest(directory: Path, *, growth, radius_m, hide_last, keep_fi
             risk=risk,
         )  # fmt: skip
         # the service's rule (POST /fleet/shape-choice), on the same rows
-        doc["shape_choice"] = choose_shape_set(doc["shape_comparison"]).to_dict()
+        floor = coverage_floor(risk if risk is not None else DEFAULT_BAND[0])
+        doc["shape_choice"] = choose_shape_set(
+            doc["shape_comparison"], min_coverage=floor
+        ).to_dict()
     if as_json:
         print(json.dumps(doc, allow_nan=False))
         return

@@ -14,8 +14,9 @@ to the order-level alarm (``wheelpoly_core.prognosis.shape_choice``).
 2. **Comparison**: ``skill.compare_shapes`` — the same split (default ``keep_first=3``, the
    long-range question where the shapes differ most) forecast once with every shape and once
    with each shape alone, at the service's growth source, risk level and alarm.
-3. **Choice**: ``choose_shape_set`` (enough wheels scored, the coverage and lateness targets,
-   then the lowest median |error|).  When a set is chosen and ``adopt`` (default), it is
+3. **Choice**: ``choose_shape_set`` (enough wheels scored, the coverage and lateness targets
+   — coverage at the service's risk level r: 1 − 2r less 10 points —, then the lowest median
+   |error|).  When a set is chosen and ``adopt`` (default), it is
    stored (``shape_choice``, append-only) and, with ``WHEELPOLY_FORECAST_SHAPES=auto`` (the
    default), applies to every forecast from then on: the upload-time refresh, jobs and the
    trainset backtest (:func:`candidate_shapes`).  Nothing is stored when no set had enough
@@ -190,7 +191,8 @@ def run_choice(
             422, f"nothing to choose on: {exc.message}",
             errors=[field_error("histories", "no history with a shown and a hidden part")],
         ) from None  # fmt: skip
-    kw = {"min_scored": int(s.shape_choice_min_scored if min_scored is None else min_scored)}
+    kw = {"min_scored": int(s.shape_choice_min_scored if min_scored is None else min_scored),
+          "min_coverage": sc.coverage_floor(s.forecast_risk)}  # fmt: skip
     choice = sc.choose_shape_set(rows, **kw)
     evidence = {
         "split": split,

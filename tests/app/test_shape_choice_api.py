@@ -72,7 +72,8 @@ def test_comparison_matches_the_backtest_and_the_choice_is_adopted(app, client, 
     assert rows[0]["median_abs_error_km"] == pytest.approx(product["median_abs_error_km"])
     assert rows[0]["coverage"] == product["coverage"]
     # the rule applied to the same rows (its own tests are in tests/core)
-    want = choose_shape_set(rows, min_scored=3)
+    want = choose_shape_set(rows, min_scored=3, min_coverage=0.7)  # 10–90 % band: 80 − 10
+    assert doc["choice"]["rule"] == {"min_scored": 3, "min_coverage": 0.7, "max_late": 0.1}
     assert doc["choice"]["shapes"] == list(want.shapes) and doc["adopted"] and doc["applies"]
     after = _get(client, auth).json()
     assert after["latest"]["shapes"] == list(want.shapes) == after["effective_shapes"]

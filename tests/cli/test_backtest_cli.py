@@ -120,10 +120,11 @@ def test_compare_shapes_backtests_each_set_and_names_the_lowest_median(folder):
         assert r["recommended_late_share"] == lib.forecasters["wheelpoly_recommended"].late_share
     medians = [r["median_abs_error_km"] for r in rows]
     assert [r["best"] for r in rows] == [i == medians.index(min(medians)) for i in range(len(rows))]
-    from wheelpoly_core.prognosis.shape_choice import choose_shape_set
+    from wheelpoly_core.prognosis.shape_choice import choose_shape_set, coverage_floor
 
     choice = json.loads(res.stdout)["shape_choice"]  # the service's rule on the same rows
-    assert choice == choose_shape_set(rows).to_dict()
+    floor = coverage_floor(settings_risk())  # the band's nominal coverage less 10 points
+    assert choice == choose_shape_set(rows, min_coverage=floor).to_dict()
     text = run(*args, "--compare-shapes").stdout
     assert choice["reason"] in text
     best = next(r for r in rows if r["best"])

@@ -12,8 +12,10 @@ on the distance to the alarm against the hidden profiles:
    wheels whose truth crosses within the horizon (hits + misses), so that a handful of
    wheels cannot move a fleet's forecasts.  None scored: the default set, said so.
 2. **The issue's targets as constraints**: of those, the sets whose band covers the truth on
-   ≥ ``min_coverage`` (80 %) of the wheels and whose recommendation is late by more than
-   20 % of the remaining distance on ≤ ``max_late`` (10 %) of them.
+   ≥ ``min_coverage`` of the wheels — the band's nominal coverage 1 − 2r less 10 points
+   (:func:`coverage_floor`: 80 % for the 5–95 % band, the issue's target, 70 % for the
+   service's default 10–90 %) — and whose recommendation is late by more than 20 % of the
+   remaining distance on ≤ ``max_late`` (10 %) of them.
 3. **Then the closest**: the lowest median |error| of the central crossing among the sets of
    step 2 (all scored sets when none meets the constraints, said so); of equals the first in
    the comparison's order, which starts with the default "every shape".
@@ -28,12 +30,30 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["MAX_LATE", "MIN_COVERAGE", "MIN_SCORED", "ShapeChoice", "choose_shape_set"]
+__all__ = [
+    "COVERAGE_SHORTFALL",
+    "MAX_LATE",
+    "MIN_COVERAGE",
+    "MIN_SCORED",
+    "ShapeChoice",
+    "choose_shape_set",
+    "coverage_floor",
+]
 
 #: Fewest wheels crossing within the horizon a set must be scored on to be chosen.
 MIN_SCORED = 10
-#: Band coverage a chosen set must reach (the issue's target for a nominal 90 % band).
-MIN_COVERAGE = 0.80
+#: Points of coverage a chosen set's band may fall short of its nominal coverage (the issue's
+#: target: ≥ 80 % for a nominal 90 % band).
+COVERAGE_SHORTFALL = 0.10
+
+
+def coverage_floor(risk: float) -> float:
+    """Coverage a chosen set's (r, 1 − r) band must reach: 1 − 2r − 0.10."""
+    return round(max(0.0, 1.0 - 2.0 * float(risk) - COVERAGE_SHORTFALL), 6)
+
+
+#: Band coverage a chosen set must reach at the 5–95 % band (:func:`coverage_floor`).
+MIN_COVERAGE = coverage_floor(0.05)
 #: Largest share of recommendations late by > 20 % of the remaining distance.
 MAX_LATE = 0.10
 
@@ -44,6 +64,7 @@ class ShapeChoice:
 
     shapes: tuple[str, ...]
     chosen: bool  # False: the default was kept (no set had enough evidence)
+    rule: dict[str, Any]  # min_scored, min_coverage, max_late as applied
     meets_targets: bool  # the chosen set meets the coverage and lateness constraints
     reason: str
     n_scored: int  # wheels the chosen set was scored on
@@ -62,7 +83,7 @@ class ShapeChoice:
             "meets_targets": self.meets_targets,
             "reason": self.reason,
             "n_scored": self.n_scored,
-            "rule": {"min_scored": MIN_SCORED, "min_coverage": MIN_COVERAGE, "max_late": MAX_LATE},
+            "rule": dict(self.rule),
             "comparison": [dict(r) for r in self.comparison],
         }
 
@@ -88,6 +109,8 @@ def choose_shape_set(
 
     default = tuple(default or SHAPES)
     rows = tuple(dict(r) for r in comparison)
+    rule = {"min_scored": int(min_scored), "min_coverage": float(min_coverage),
+            "max_late": float(max_late)}  # fmt: skip
     scored = [
         r for r in rows
         if r.get("median_abs_error_km") is not None and (r.get("n_scored") or 0) >= min_scored
@@ -95,7 +118,7 @@ def choose_shape_set(
     if not scored:
         most = max((r.get("n_scored") or 0 for r in rows), default=0)
         return ShapeChoice(
-            default, False, False,
+            default, False, rule, False,
             f"no shape set was scored on {min_scored} or more wheels that cross the alarm "
             f"within the horizon (most: {most}); the default is kept",
             0, rows,
@@ -117,5 +140,5 @@ def choose_shape_set(
         why = (f"{name}: the lowest median |error| ({best['median_abs_error_km']:,.0f} km); no "
                f"set reached band coverage ≥ {min_coverage:.0%} with recommendations late by "
                f"> 20 % on ≤ {max_late:.0%}")  # fmt: skip
-    return ShapeChoice(tuple(best["shapes"]), True, bool(eligible), why,
+    return ShapeChoice(tuple(best["shapes"]), True, rule, bool(eligible), why,
                        int(best["n_scored"]), rows)  # fmt: skip

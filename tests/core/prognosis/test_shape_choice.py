@@ -31,6 +31,14 @@ def test_lowest_median_among_the_sets_meeting_the_targets():
     assert c.to_dict()["rule"] == {"min_scored": 10, "min_coverage": 0.8, "max_late": 0.1}
 
 
+def test_coverage_floor_is_the_nominal_coverage_less_ten_points():
+    assert sc.coverage_floor(0.05) == 0.8 == sc.MIN_COVERAGE  # the target
+    assert sc.coverage_floor(0.10) == 0.7 and sc.coverage_floor(0.25) == 0.4
+    assert sc.coverage_floor(0.49) == 0.0  # never negative
+    c = sc.choose_shape_set([_row(["recent"], 1.0, coverage=0.75)], min_coverage=0.7)
+    assert c.meets_targets and c.to_dict()["rule"]["min_coverage"] == 0.7
+
+
 def test_constraints_are_inclusive_and_equals_keep_the_first():
     rows = [_row(SHAPES, 30_000.0, coverage=0.80, late=0.10), _row(["recent"], 30_000.0)]
     c = sc.choose_shape_set(rows)
