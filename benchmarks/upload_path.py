@@ -117,7 +117,7 @@ def run(url: str, tmp: Path, args) -> dict:
     application = create_app(s)
     with application.state.sessionmaker() as session:
         key = create_key(session, "uploader", name="bench")
-    items = fs.upload_items(1, args.warmup + args.uploads)
+    items = fs.upload_items(1, args.skip + args.warmup + args.uploads)[args.skip :]
     out: dict = {}
 
     async def go():
@@ -148,6 +148,17 @@ def main(argv=None) -> int:
     ap.add_argument("--warmup", type=int, default=20)
     ap.add_argument("--refresh", default="false", help="WHEELPOLY_FORECAST_ON_UPLOAD")
     ap.add_argument("--repo", default=str(HERE.parent), help="the checkout whose code runs")
+    ap.add_argument("--url", default=None,
+                    help="a database already built (by --build-only): no build, for runs of "
+                    "old and new checkouts in turn on one database")  # fmt: skip
+    ap.add_argument(
+        "--skip",
+        type=int,
+        default=0,
+        help="skip this many upload items (runs on one database upload new ones)",
+    )
+    ap.add_argument("--build-only", action="store_true",
+                    help="build the database at --url and stop")  # fmt: skip
     args = ap.parse_args(argv)
     # the checkout's own helpers (fleet_scale puts its checkout first on the path)
     sys.path.insert(0, str(Path(args.repo).resolve() / "benchmarks"))
@@ -155,22 +166,35 @@ def main(argv=None) -> int:
     import upload_refresh as ur
 
     load0 = os.getloadavg()[0]
+    if args.url:  # one database for several runs (its sample files under a fixed root)
+        tmp = Path(tempfile.gettempdir()) / "wp-upload-path"
+        tmp.mkdir(exist_ok=True)
+        if args.build_only:
+            ur.build(args.url, tmp)
+            return 0
+        r = run(args.url, tmp, args)
+    else:
+        r = None
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
         schema = None
-        if args.db:
+        if args.url:
+            url = args.url
+        elif args.db:
             url, schema = fs.schema_url(args.db)
         else:
             url = f"sqlite:///{tmp / 'bench.db'}"
         try:
-            ur.build(url, tmp)
-            r = run(url, tmp, args)
+            if r is None:
+                ur.build(url, tmp)
+                r = run(url, tmp, args)
         finally:
             if schema:
                 fs.drop_schema(args.db, schema)
     import app
 
-    print(f"{'PostgreSQL' if args.db else 'SQLite'} ({Path(app.__file__).parents[1].name}, "
+    pg = (args.url or args.db or "").startswith("postgresql")
+    print(f"{'PostgreSQL' if pg else 'SQLite'} ({Path(app.__file__).parents[1].name}, "
           f"refresh {args.refresh}): CPU per upload {r['total']:.2f} ms "
           f"(load {load0:.1f}-{os.getloadavg()[0]:.1f})")  # fmt: skip
     for k, v in r["parts"].items():

@@ -23,6 +23,16 @@ from app.db import json_codec
 WRITE = "wheelpoly_write"
 
 
+def core_execute(session: Session, stmt, params: dict):
+    """*stmt*, a Core statement returning plain columns (no ORM entities), executed on
+    *session*'s connection inside its transaction: ``session.execute`` less the ORM's
+    per-statement work (≈ 0.25 ms of CPU per statement here, a third of a short query's).
+    The session is flushed first, as ``session.execute`` autoflushes; rows are Core rows
+    (the same columns, types processed the same way)."""
+    session.flush()
+    return session.connection().execute(stmt, params)
+
+
 def make_engine(url: str, **kwargs) -> Engine:
     """Create an engine for *url* with wheelpoly's per-dialect settings."""
     u = make_url(url)

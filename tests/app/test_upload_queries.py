@@ -202,3 +202,16 @@ def test_an_upload_stores_and_answers_as_with_the_standard_encoder(app, client, 
     assert new_h[0] == old_h[0]
     assert [{**x, "data": {k: v for k, v in x["data"].items() if k != "profile_id"}}
             for x in new_h[1]] == strip  # fmt: skip
+
+
+def test_core_reads_see_pending_changes_as_orm_reads_do(app):
+    """The look-ups run on the session's connection (no ORM per-statement work) flush first,
+    as ``session.execute`` autoflushes: a re-profiling added but not flushed is seen."""
+    with app.state.sessionmaker() as session:
+        wheel = _wheel_with_history(session)
+        session.add(Reprofiling(wheel_id=wheel.id, done_at=_day(300), mileage_km=200_000.0))
+        marks = repo.reprofiling_marks(session, wheel.id)  # no flush before it
+        assert len(marks.rows) == 4 and marks.since(210_000.0) == 10_000.0
+        ctx = repo.upload_context(session, Profile, "p0", wheel.key, 210_000.0)
+        assert ctx.duplicate_id is not None and ctx.wheel_id == wheel.id
+        session.rollback()

@@ -12,6 +12,7 @@ from sqlalchemy.orm import Session
 
 from app.db.base import UTCDateTime
 from app.db.models import AxleboxRecording, Profile, Reprofiling, Wheel
+from app.db.session import core_execute
 
 __all__ = ["Neighbour", "mileage_neighbours", "upload_context"]
 
@@ -57,7 +58,7 @@ def upload_context(session: Session, model, content_hash: str, key: str, mileage
     radius), ``reprofiling_radius_m`` (of the latest re-profiling at or before
     *mileage_km* that gave one) and ``profile_radius_m`` (of the latest active profile)."""
     params = {"key": key, "content_hash": content_hash, "mileage_km": mileage_km}
-    return session.execute(_upload_context_statement(model), params).one()
+    return core_execute(session, _upload_context_statement(model), params).one()
 
 
 @dataclass(frozen=True)
@@ -163,7 +164,7 @@ def mileage_neighbours(
         stmt = _neighbour_pair_statement(start is not None, end is not None)
         found: list[Neighbour | None] = [None, None]
         params |= {k: v for k, v in (("start", start), ("end", end)) if v is not None}
-        for row in session.execute(stmt, params):
+        for row in core_execute(session, stmt, params):
             found[row.side] = Neighbour(row.kind, row.id, row.at, row.mileage_km)
         return found[0], found[1]
     prev, nxt = _neighbour_statements()

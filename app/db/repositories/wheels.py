@@ -11,6 +11,7 @@ from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, selectinload
 
 from app.db.models import AxleboxRecording, Profile, Reprofiling, Wheel
+from app.db.session import core_execute
 from app.schemas.common import MAX_ID, TRAINSET_PATTERN
 
 __all__ = [
@@ -259,7 +260,7 @@ def reprofiling_marks(session: Session, wheel_id: int) -> ReprofilingMarks:
     stmt = select(Reprofiling.id, Reprofiling.done_at, Reprofiling.mileage_km).where(
         Reprofiling.wheel_id == wheel_id
     )
-    return ReprofilingMarks(tuple(session.execute(stmt)))
+    return ReprofilingMarks(tuple(core_execute(session, stmt, {})))
 
 
 def reprofilings_around(
