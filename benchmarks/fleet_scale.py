@@ -241,6 +241,7 @@ class _TimedInline:
     def __init__(self):
         self.wall_s = 0.0
         self.cpu_s = 0.0
+        self.cpu_by_task: dict[str, float] = {}
 
     def submit(self, fn, *args):
         from concurrent.futures import Future
@@ -252,7 +253,10 @@ class _TimedInline:
         except Exception as exc:  # handed to the coordinator, as a pool would
             f.set_exception(exc)
         self.wall_s += time.perf_counter() - t0
-        self.cpu_s += time.thread_time() - c0
+        cpu = time.thread_time() - c0
+        self.cpu_s += cpu
+        name = getattr(fn, "__name__", "task")
+        self.cpu_by_task[name] = self.cpu_by_task.get(name, 0.0) + cpu
         return f
 
     @staticmethod
@@ -319,6 +323,7 @@ def fleet_job(url: str, tmp: Path, dask_workers=(1, 2)) -> dict:
         "analysis_cpu_ms": timed["resolve"] / n * 1e3,
         "forecast_cpu_ms": timed["compute"] / n * 1e3,
         "task_cpu_ms": ex.cpu_s / n * 1e3,
+        "records_cpu_ms": ex.cpu_by_task.get("records_group", 0.0) / n * 1e3,
     }
     ex2 = ThreadExecutor(2)
     out["threads2_s"] = run(ex2)[0]
@@ -505,8 +510,10 @@ def one_fleet(n: int, args) -> dict:
         print(f"fleet job ({fj['n']} wheels): coordinator {fj['coord_cpu_ms']:.2f} ms CPU / "
               f"{fj['coord_wall_ms']:.2f} ms wall per wheel beyond the tasks; tasks "
               f"{fj['task_cpu_ms']:.1f} ms CPU per wheel = analysis of the latest profile "
-              f"{fj['analysis_cpu_ms']:.1f} + forecast {fj['forecast_cpu_ms']:.1f} (+ rest); "
-              f"wall 2 threads {fj['threads2_s']:.1f} s"
+              f"{fj['analysis_cpu_ms']:.1f} + forecast {fj['forecast_cpu_ms']:.1f} + held-out "
+              f"records {fj['records_cpu_ms']:.1f} (+ rest); 64 000 wheels on two cores "
+              f">= {64_000 * (fj['task_cpu_ms'] + fj['coord_cpu_ms']) / 2e3 / 60:.1f} min "
+              f"of CPU each; wall 2 threads {fj['threads2_s']:.1f} s"
               + "".join(f", Dask {k} {fj[f'dask{k}_s']:.1f} s" for k in dask)
               + f"  [{load()}]", flush=True)  # fmt: skip
         if args.no_server:
