@@ -55,3 +55,17 @@ def form(trainset="CR400-0101", car=1, axle=4, side="L", measured_at="2026-12-01
 def level_db(amplitude_um: float) -> float:
     """Order level of a sine of amplitude a: 20·log10(a/√2 / 1 µm) (analytics.md)."""
     return 20 * math.log10(amplitude_um / math.sqrt(2))
+
+
+def upload_order20(client, auth, trainset: str, axle: int, mileage_km: float, amp: float,
+                   seed: int, day: int) -> None:  # fmt: skip
+    """Upload a profile of wheel ``trainset/1/axle/L``: order 20 at *amp* µm (seeded noise),
+    at *mileage_km*, measured on day *day* of 2026 (08:00 UTC); asserts the 201."""
+    r = client.post(
+        "/api/v1/profiles",
+        files={"file": ("p.csv", profile_csv(20, amp, seed=seed))},
+        data=form(trainset=trainset, car=1, axle=axle, side="L", mileage_km=mileage_km,
+                  measured_at=f"2026-0{1 + day // 28}-{1 + day % 28:02d}T08:00:00Z"),
+        headers=auth("uploader"),
+    )  # fmt: skip
+    assert r.status_code == 201, r.text

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tests.app.helpers import form, profile_csv
+from tests.app.helpers import upload_order20
 
 TS = "CR400-0101"
 MILES = (0.0, 10_000.0, 20_000.0, 30_000.0, 40_000.0)
@@ -20,14 +20,7 @@ BASE_KM = 300_000.0
 
 
 def _upload(client, auth, axle, mileage_km, amp, seed, day):
-    r = client.post(
-        "/api/v1/profiles",
-        files={"file": ("p.csv", profile_csv(20, amp, seed=seed))},
-        data=form(trainset=TS, car=1, axle=axle, side="L", mileage_km=BASE_KM + mileage_km,
-                  measured_at=f"2026-0{1 + day // 28}-{1 + day % 28:02d}T08:00:00Z"),
-        headers=auth("uploader"),
-    )  # fmt: skip
-    assert r.status_code == 201, r.text
+    upload_order20(client, auth, TS, axle, BASE_KM + mileage_km, amp, seed, day)
 
 
 @pytest.fixture

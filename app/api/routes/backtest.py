@@ -13,6 +13,18 @@ from app.schemas.common import PROBLEM_RESPONSES, TRAINSET_PATTERN
 from app.services import backtest as service
 
 router = APIRouter(tags=["forecasts"], responses=PROBLEM_RESPONSES)
+# the split of a backtest's histories (also POST /fleet/shape-choice): at most one of the three
+HideLast = Annotated[
+    int | None, Query(ge=0, le=1000, description="hide each history's last N profiles")
+]
+KeepFirst = Annotated[
+    int | None, Query(ge=2, le=1000, description="show each history's first K profiles")
+]
+HideAfterKm = Annotated[
+    float | None,
+    Query(ge=0, le=1e7, description="hide the profiles after this mileage since re-profiling [km]"),
+]
+HorizonKm = Annotated[float, Query(gt=0, le=2e6, description="forecast horizon [km]")]
 PlannerP = Annotated[Principal, Depends(require_role(Role.planner))]
 
 
@@ -22,21 +34,10 @@ def trainset_backtest(
     settings: SettingsDep,
     principal: PlannerP,
     trainset: Annotated[str, Query(max_length=40, pattern=TRAINSET_PATTERN)],
-    hide_last: Annotated[
-        int | None, Query(ge=0, le=1000, description="hide each history's last N profiles")
-    ] = None,
-    keep_first: Annotated[
-        int | None, Query(ge=2, le=1000, description="show each history's first K profiles")
-    ] = None,
-    hide_after_km: Annotated[
-        float | None,
-        Query(
-            ge=0, le=1e7, description="hide the profiles after this mileage since re-profiling [km]"
-        ),
-    ] = None,
-    horizon_km: Annotated[
-        float, Query(gt=0, le=2e6, description="forecast horizon [km]")
-    ] = 200_000.0,
+    hide_last: HideLast = None,
+    keep_first: KeepFirst = None,
+    hide_after_km: HideAfterKm = None,
+    horizon_km: HorizonKm = 200_000.0,
     wheels: Annotated[bool, Query(description="include the per-history rows")] = False,
 ) -> dict[str, Any]:
     """Backtest the distance to the order-level alarm on every re-profiling period of the

@@ -9,6 +9,7 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Depends, Query, Response
 
 from app.api.deps import Principal, SessionDep, SettingsDep, require_role
+from app.api.routes.backtest import HideAfterKm, HideLast, HorizonKm, KeepFirst
 from app.core.security import Role
 from app.schemas.common import PROBLEM_RESPONSES
 from app.services import shape_choice as service
@@ -33,22 +34,10 @@ def post_shape_choice(
     session: SessionDep,
     settings: SettingsDep,
     principal: PlannerP,
-    hide_last: Annotated[
-        int | None, Query(ge=0, le=1000, description="hide each history's last N profiles")
-    ] = None,
-    keep_first: Annotated[
-        int | None,
-        Query(ge=2, le=1000, description="show each history's first K profiles (default 3)"),
-    ] = None,
-    hide_after_km: Annotated[
-        float | None,
-        Query(
-            ge=0, le=1e7, description="hide the profiles after this mileage since re-profiling [km]"
-        ),
-    ] = None,
-    horizon_km: Annotated[
-        float, Query(gt=0, le=2e6, description="forecast horizon [km]")
-    ] = 200_000.0,
+    hide_last: HideLast = None,
+    keep_first: KeepFirst = None,  # the service's default: 3
+    hide_after_km: HideAfterKm = None,
+    horizon_km: HorizonKm = 200_000.0,
     max_histories: Annotated[
         int, Query(ge=1, le=1000, description="most histories compared (evenly spread)")
     ] = service.DEFAULT_MAX_HISTORIES,
