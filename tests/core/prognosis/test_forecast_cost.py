@@ -1,7 +1,9 @@
 """The forecast's CPU cuts (issue 17, a 64 000-wheel plan in 10 minutes) change no number:
 every forecast of a seeded synthetic fleet (all growth families, all shapes, the EN 15313
 crossing searched) and every held-out record equal, float for float, those of the
-formulation before the cuts, kept here as reference functions and patched back in."""
+formulation before the cuts, kept here as reference functions and patched back in; the OOR
+basis by a recurrence instead of cosines agrees to rounding (1e-12 relative over a whole
+forecast, tested separately)."""
 
 from __future__ import annotations
 
@@ -112,10 +114,6 @@ def _old_fit_order_shapes(distance_km, level_db, shapes=shp.FITTED_SHAPES):
     return out
 
 
-def _old_clip(v):
-    return np.clip(v, -shp._MAX_DELTA_DB, shp._MAX_DELTA_DB)
-
-
 class _OldGridOffsets:
     """No offsets kept: every caller computes them anew (the formulation before)."""
 
@@ -145,7 +143,6 @@ def _old_oor_basis(start):
 def _old(monkeypatch, *, basis: bool = False):
     """The exact cuts undone (and, with *basis*, the OOR basis by cosines again)."""
     monkeypatch.setattr(mc, "shape_deltas", _old_shape_deltas)
-    monkeypatch.setattr(shp, "_clip_delta", _old_clip)
     monkeypatch.setattr(fmod, "_GridOffsets", _OldGridOffsets)
     if basis:
         monkeypatch.setattr(fmod, "oor_basis", _old_oor_basis)
