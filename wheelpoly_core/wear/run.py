@@ -36,6 +36,7 @@ __all__ = [
     "run_wear",
     "simulate_run",
     "start_position",
+    "steady_load",
 ]
 
 #: Revolutions simulated beyond those worn (the cut at whole revolutions needs a sample after
@@ -242,6 +243,17 @@ def operating_condition(operating=None):
     return OperatingCondition(**kw)
 
 
+def steady_load(static_contact_force) -> float:
+    """The wheel load [N] of the steady creepages: the mean static contact force of a run,
+    to 12 significant digits.  The eight static forces sum to the car's weight, so their mean
+    is the same in every run to round-off (it varies in the 15th digit with the wheels'
+    profiles and start); rounded, it is the same number in every run of a loop and the
+    traction inversion (a brentq on FASTSIM per axle, its own tolerance 1e-12 relative) is
+    computed once per condition and direction instead of once per run (half the CPU of a
+    motor car's duty-cycle loop); the creepages change by < 1e-12 relative."""
+    return float(f"{float(np.mean(static_contact_force)):.12g}")
+
+
 @lru_cache(maxsize=32)
 def _steady(cond_json: str, direction: int, radius: float, p0: float, a: float, b: float):
     from wheelpoly_core.wear.creepage import steady_creepages
@@ -257,7 +269,8 @@ def run_creepages(result, scenario: Scenario, operating=None):
 
     Steady part: :func:`wheelpoly_core.wear.creepage.steady_creepages` of the operating
     condition for the run's direction (traction inverted by FASTSIM at the mean static wheel
-    load and its Hertz semi-axes; cached, it is the same in every iteration of a loop).
+    load (:func:`steady_load`) and its Hertz semi-axes; cached, it is the same in every
+    iteration of a loop).
     Dynamic parts: :func:`~wheelpoly_core.wear.creepage.dynamic_creepages` from the run's
     ``roughness_at_contact`` (rolling radius), the Hertz approach rate dδ/dt of its contact
     force (:func:`~wheelpoly_core.wear.creepage.approach_rate`: vertical velocity through the
@@ -271,7 +284,7 @@ def run_creepages(result, scenario: Scenario, operating=None):
     cond = operating_condition(operating)
     radius = float(scenario.wheelset.wheel_radius)
     speed = float(result.metadata["speed_kmh"]) / 3.6
-    p0 = float(np.mean(result.static_contact_force))
+    p0 = steady_load(result.static_contact_force)
     direction = int(result.metadata.get("direction", 1))
     if getattr(result, "lateral", None) is not None:
         return _lateral_run_creepages(result, scenario, cond, radius, speed, p0, direction)
