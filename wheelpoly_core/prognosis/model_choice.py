@@ -69,6 +69,7 @@ __all__ = [
     "MAX_ORIGINS",
     "PRIOR",
     "SHAPES",
+    "ShapeDeltas",
     "ShapePlan",
     "ShapeWeights",
     "SkillRecords",

@@ -39,7 +39,14 @@ import numpy as np
 
 from wheelpoly_core.errors import InsufficientData
 
-__all__ = ["FITTED_SHAPES", "EmpiricalLaw", "fit_empirical_law", "fit_order_shapes", "min_points"]
+__all__ = [
+    "FITTED_SHAPES",
+    "EmpiricalLaw",
+    "ShapeFits",
+    "fit_empirical_law",
+    "fit_order_shapes",
+    "min_points",
+]
 
 #: The fitted per-order shapes of :func:`fit_order_shapes` (the physics shape is the
 #: calibration's, :mod:`wheelpoly_core.prognosis.model_choice`).
