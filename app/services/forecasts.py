@@ -461,9 +461,14 @@ def _fit_from_dict(d: dict | None):
 
     if not d:
         return None
-    try:
-        return WheelFit(**{k: d[k] for k in WheelFit.__dataclass_fields__})
-    except (KeyError, TypeError):
+    fields = WheelFit.__dataclass_fields__
+    try:  # a fit stored before the per-order model error: its fields' defaults (τ_o = 0)
+        kw = {k: d[k] for k, f in fields.items() if k in d or f.default is dataclasses.MISSING}
+        for k in ("order_slope", "order_var"):
+            if kw.get(k) is not None:
+                kw[k] = tuple(float(x) for x in kw[k])
+        return WheelFit(**kw)
+    except (KeyError, TypeError, ValueError):
         return None
 
 
@@ -567,6 +572,7 @@ def shape_plan_for(
     return plan_shapes(
         inputs.mileage_km, inputs.band_amplitude_um, g, calibration.multiplier,
         prior=calibration.prior, own=own, fleet=fleet, candidates=shape_set(candidates),
+        physics_rate=calibration.order_rates(g)[0],
     )  # fmt: skip
 
 

@@ -35,6 +35,13 @@ non-negative coefficients and weights 1/σ⁴ (var e² = 2σ⁴), iterated four 
 Misfit of the model (a growth that is not exponential, a background under the polygon) ends up
 in σ_r and σ_a, so it widens the band instead of hiding.
 
+Per-order model error (:mod:`~wheelpoly_core.prognosis.order_error`): each order's rate may
+differ from m·g_j by δ_j ~ N(0, τ_o²), τ_o² by a DerSimonian–Laird moment estimator across the
+wheel's band orders; where τ_o² > 0, ``multiplier`` is the random-effects m (weights
+1/(v_j + τ_o²)) and each order is forecast at its BLUP rate (:meth:`WheelFit.order_rates`), so
+an order the growth source gets wrong follows its own slope and does not set m for the
+others; where τ_o² = 0 the fit above is returned unchanged.
+
 Fleet prior and pooling (empirical Bayes, stated)
 -------------------------------------------------
 The wheels of one fleet (trainset type) are exchangeable: m_i ~ N(μ, τ²).  From the own fits
@@ -81,6 +88,7 @@ import numpy as np
 from wheelpoly_core.errors import InsufficientData, InvalidParameter
 from wheelpoly_core.prognosis.growth import growth_for
 from wheelpoly_core.prognosis.history import WheelHistory, band_amplitudes
+from wheelpoly_core.prognosis.order_error import order_model
 
 __all__ = [
     "DB_PER_NEPER_AMPLITUDE",
@@ -152,6 +160,14 @@ class WheelFit:
     noise_db : float
         σ_r, the multiplicative (repeatability) scatter of a level [dB].
     n_profiles, n_orders, dof : int
+    order_tau : float
+        τ_o, the per-order model error [dB per 1 000 km] (:mod:`~wheelpoly_core.prognosis.
+        order_error`); 0 when the orders agree with the one multiplier, and then
+        ``multiplier`` and ``stderr`` are the one-multiplier fit's; > 0: the random-effects m.
+    order_slope, order_var : tuple of float or None
+        Each band order's own slope b_j [dB per 1 000 km] and its variance v_j.
+    common_multiplier : float or None
+        The one-multiplier fit's m̂ (equal to ``multiplier`` when τ_o = 0).
     """
 
     multiplier: float
@@ -161,6 +177,17 @@ class WheelFit:
     n_profiles: int
     n_orders: int
     dof: int
+    order_tau: float = 0.0
+    order_slope: tuple[float, ...] | None = None
+    order_var: tuple[float, ...] | None = None
+    common_multiplier: float | None = None
+
+    def order_rates(self, multiplier: float, g) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(r_j, λ_j, v_j) of the band orders at the calibrated *multiplier* and growth *g*
+        (J,) (``order_error.fit_order_rates``: r = m·g, λ = 0 where τ_o = 0)."""
+        from wheelpoly_core.prognosis.order_error import fit_order_rates
+
+        return fit_order_rates(self, multiplier, g)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -171,6 +198,10 @@ class WheelFit:
             "n_profiles": self.n_profiles,
             "n_orders": self.n_orders,
             "dof": self.dof,
+            "order_tau": self.order_tau,
+            "order_slope": None if self.order_slope is None else list(self.order_slope),
+            "order_var": None if self.order_var is None else list(self.order_var),
+            "common_multiplier": self.common_multiplier,
         }
 
 
@@ -309,14 +340,22 @@ def _fit_wheel(
             e2[:, keep], q[:, keep], 1.0 / (var_r + var_a * q[:, keep])
         )
     var_m = float((g**2 * (w0**2 * dd**2 * (var_r + var_a * q)).sum(axis=0)).sum()) / s0**2
+    # the per-order model error (order_error): with τ_o² > 0 the random-effects m; with
+    # τ_o² = 0 the one-multiplier fit as it is
+    om = order_model(d, lv, a, g, math.sqrt(var_r), math.sqrt(var_a))
+    m_cal, se = (om.multiplier, om.stderr) if om.tau2 > 0 else (m, math.sqrt(var_m))
     return WheelFit(
-        multiplier=m,
-        stderr=math.sqrt(var_m),
+        multiplier=m_cal,
+        stderr=se,
         noise_um=math.sqrt(var_a),
         noise_db=math.sqrt(var_r),
         n_profiles=k,
         n_orders=j,
         dof=dof,
+        order_tau=math.sqrt(om.tau2),
+        order_slope=tuple(float(x) for x in om.slope),
+        order_var=tuple(float(x) for x in om.var),
+        common_multiplier=m,
     )
 
 
@@ -456,6 +495,14 @@ class Calibration:
     prior: FleetPrior | None = None
     shrinkage: float | None = None
     band: tuple[float, float] = DEFAULT_BAND
+
+    def order_rates(self, g) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(r_j, λ_j, v_j) of the band orders with growth rates *g* (J,) at m = ``multiplier``
+        (:meth:`WheelFit.order_rates`; m·g, λ = 0 without an own fit or with τ_o = 0)."""
+        g = np.asarray(g, dtype=float)
+        if self.own is None:
+            return self.multiplier * g, np.zeros_like(g), np.zeros_like(g)
+        return self.own.order_rates(self.multiplier, g)
 
     def to_dict(self) -> dict[str, Any]:
         return {

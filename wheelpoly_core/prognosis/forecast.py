@@ -5,7 +5,8 @@ Model (docs/decisions/forecast.md; calibration in :mod:`wheelpoly_core.prognosis
 From the latest profile since re-profiling (distance d = 0), every order n = 1 … n_max of the
 radius deviation keeps its phase and grows or decays exponentially at the calibrated rate
 m·g_n [dB per 1 000 km] (g_n from the growth source: the linearised screening model, or the
-rates the time-domain wear loop produced for this wheel, ``mode``):
+rates the time-domain wear loop produced for this wheel, ``mode``; with a per-order model
+error, τ_o > 0, the band orders at their BLUP rates r_j, :mod:`.order_error`):
 
 .. math:: L_n(d) = L_n(0) + m\\,g_n\\,d, \\qquad
           X_n(d) = X_n(0)\\cdot 10^{\\,m g_n d/20}
@@ -78,6 +79,7 @@ from wheelpoly_core.prognosis.limits import (
     Threshold,
     first_crossing,
 )
+from wheelpoly_core.prognosis.order_error import forecast_rates, order_error_note
 from wheelpoly_core.prognosis.recommendation import (
     check_risk,
     first_alarm,
@@ -131,7 +133,7 @@ class Forecast:
     dominant_order: int | None
     calibration: Calibration
     trajectory: Trajectory
-    growth_db_per_1000km: np.ndarray  # calibrated m·g_n, orders 1 … n_max
+    growth_db_per_1000km: np.ndarray  # calibrated m·g_n (band orders: r_j), orders 1 … n_max
     start_mileage_km: float
     start_date: str | None
     km_per_day: float | None
@@ -324,14 +326,15 @@ def forecast_profile(
         MAX_START_NOISE_DB,
     )
     level0 = np.where(np.isfinite(start.level_db), start.level_db, -200.0)
+    band_idx = np.arange(lo_b - 1, hi_b)
+    rate, up, down = forecast_rates(calibration, g, band_idx, (m_low, m, m_high), z)
     lm = LevelModel(
         level0=level0,
-        rate=m * g,
-        up=(m_high - m) * g,
-        down=(m - m_low) * g,
+        rate=rate,
+        up=up,
+        down=down,
         noise=z * math.sqrt(2.0) * sigma,
     )
-    band_idx = np.arange(lo_b - 1, hi_b)
     grid = np.linspace(0.0, float(horizon_km), int(n_points))
     shapes_doc = None
     if shapes is not None:
@@ -386,6 +389,7 @@ def forecast_profile(
     speed = limits.en15313_speed_kmh if limits.en15313_speed_kmh is not None else speed_kmh
     if m < 0:
         notes.append(MODEL_DISAGREES_TEXT)
+    notes.extend(order_error_note(calibration, lo_b))
     if speed is not None:
         lim = en15313.oor_limit(speed_kmh=speed, diameter_m=2 * radius, table=en15313_table)
         thresholds.append(crossing("en15313_oor", lim, "mm", {w: oor(w) for w in sc}))
@@ -445,7 +449,7 @@ def forecast_profile(
         dominant_order=dominant,
         calibration=calibration,
         trajectory=traj,
-        growth_db_per_1000km=m * g,
+        growth_db_per_1000km=rate,
         start_mileage_km=float(start_mileage_km),
         start_date=start_day.isoformat() if start_day else None,
         km_per_day=None if km_per_day is None else float(km_per_day),
@@ -572,7 +576,7 @@ def forecast_history(
         kwargs["shapes"] = plan_shapes(
             history.mileage_km, band_amplitudes(history, band), g, calibration.multiplier,
             prior=calibration.prior, own=own_records, fleet=fleet_records,
-            candidates=candidates,
+            candidates=candidates, physics_rate=calibration.order_rates(g)[0],
         )  # fmt: skip
     return forecast_profile(
         start_profile(history.analyses[-1]),

@@ -5,8 +5,9 @@ Shapes (docs/decisions/prognosis_shapes.md)
 -------------------------------------------
 ``physics`` — every order at the calibrated physics rate m·g_n (linear in dB, the screening
 model or the wear loop times the wheel's multiplier, :mod:`~wheelpoly_core.prognosis.
-calibration`), and the fitted per-order shapes of :func:`~wheelpoly_core.prognosis.shapes.
-fit_order_shapes` (``rate``, ``quadratic``, ``rm_law``, ``linear_um``, ``recent``: own rate,
+calibration`; with a per-order model error the BLUP rate r_j, ``order_error``), and the
+fitted per-order shapes of :func:`~wheelpoly_core.prognosis.shapes.fit_order_shapes`
+(``rate``, ``quadratic``, ``rm_law``, ``linear_um``, ``recent``: own rate,
 acceleration or saturation, the study's α·β^x, linear growth in µm, the line through the last
 two profiles), each applied to the band orders that
 rise above the background (largest amplitude ≥ max(1 µm, 3 × the median), as the calibration's
@@ -300,8 +301,7 @@ def skill_records(
                 own = cb.fit_wheel(d[:t], a[:t], g)
             except (WheelpolyError, ValueError, FloatingPointError):
                 own = None
-        m = cb.calibrate(own, prior).multiplier
-        deltas = shape_deltas(d[:t], a[:t], m * g)
+        deltas = shape_deltas(d[:t], a[:t], cb.calibrate(own, prior).order_rates(g)[0])
         u = d[t:] - d[t - 1]
         row = np.full((u.size, len(SHAPES)), np.nan)
         cols = [i for i, s in enumerate(SHAPES) if s in deltas and t >= min_points(s)]
@@ -439,12 +439,14 @@ def plan_shapes(
     own: SkillRecords | None = None,
     fleet: SkillRecords | None = None,
     candidates: Sequence[str] = SHAPES,
+    physics_rate=None,
 ) -> ShapePlan:
     """The :class:`ShapePlan` of a wheel from its band-order history (module docstring):
     its own records (computed unless given), the weights with the fleet's records, the shapes
     fitted on all K profiles (a shape needs one profile more than its fit does; with 1–2
     profiles the physics alone). *candidates*: the shapes it may weigh (:func:`shape_set`);
-    when none of them can be fitted yet, the physics alone."""
+    when none of them can be fitted yet, the physics alone. *physics_rate*: the band orders'
+    calibrated rates (``Calibration.order_rates``; default *multiplier* × g)."""
     d = np.asarray(mileage_km, dtype=float)
     a = np.asarray(amplitude_um, dtype=float)
     g = np.asarray(growth_db_per_1000km, dtype=float)
@@ -460,5 +462,6 @@ def plan_shapes(
     else:
         weights = choose_weights(own, fleet, available=available)
     used = [s for s, w in weights.weights.items() if w > 0]
-    deltas = shape_deltas(d, a, multiplier * g, shapes=used) if k >= 2 else {}
+    rate = multiplier * g if physics_rate is None else np.asarray(physics_rate, dtype=float)
+    deltas = shape_deltas(d, a, rate, shapes=used) if k >= 2 else {}
     return ShapePlan(weights, deltas, own, fleet)
