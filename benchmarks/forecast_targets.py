@@ -127,12 +127,23 @@ def main() -> None:
         help="seed of the past fleet the shape choice is made on (default seed+1)",
     )
     ap.add_argument("--json", type=Path, help="also write the figures as JSON here")
+    ap.add_argument(
+        "--growth-csv",
+        type=Path,
+        help="growth rates order,growth_db_per_1000km (e.g. a car type's `wheelpoly screen "
+        "--car trailer` rates) instead of the screening source at --speed-kmh",
+    )
     args = ap.parse_args()
 
     limits = limits_from_settings()
     t0 = time.perf_counter()
-    growth = fc.screening_growth(args.speed_kmh)
-    growth(np.arange(1, 41), 0.43)  # the H(f) table, built once
+    if args.growth_csv is not None:
+        from app.cli.forecast import read_growth_csv
+
+        growth = read_growth_csv(args.growth_csv)
+    else:
+        growth = fc.screening_growth(args.speed_kmh)
+        growth(np.arange(1, 41), 0.43)  # the H(f) table, built once
     t_growth = time.perf_counter() - t0
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
@@ -217,7 +228,9 @@ def main() -> None:
     n = len(hs)
     print(f"# forecast targets: {n} synthetic histories ({args.per_family} per family, seed "
           f"{args.seed}), alarm {limits.order_level_alarm_db:g} dB, horizon "
-          f"{k3.horizon_km:,.0f} km, screening growth at {args.speed_kmh:g} km/h")  # fmt: skip
+          f"{k3.horizon_km:,.0f} km, "
+          + (f"growth {args.growth_csv.name}" if args.growth_csv is not None
+             else f"screening growth at {args.speed_kmh:g} km/h"))  # fmt: skip
     print(f"# inputs: screening table {t_growth:.1f} s, histories written and read back "
           f"{t_hist:.1f} s; backtests {runs['k3_s']:.1f} s (k = 3) and {runs['all_s']:.1f} s "
           "(all profiles)")  # fmt: skip
