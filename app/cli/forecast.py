@@ -239,10 +239,11 @@ def measured_points(history, band: tuple[int, int]) -> list[dict[str, Any]]:
 
 
 def run_forecast(history, growth, *, limits, speed_kmh, km_per_day, horizon_km, mode,
-                 prior=None, axlebox=None, risk=None, shapes=True):  # fmt: skip
+                 prior=None, axlebox=None, risk=None, shapes=True, order_error=False):  # fmt: skip
     """Calibrate the wheel on its own history (≥ 3 profiles), pooled with a fleet prior when
     one is given (the prior alone, or the default, otherwise), and forecast it from its latest
-    profile: what ``wheelpoly forecast`` prints."""
+    profile: what ``wheelpoly forecast`` prints (*order_error*: the calibration's per-order
+    model error, ``calibration.fit_wheel``)."""
     from wheelpoly_core import prognosis as fc
     from wheelpoly_core.errors import InsufficientData
     from wheelpoly_core.prognosis import calibration as cb
@@ -250,7 +251,7 @@ def run_forecast(history, growth, *, limits, speed_kmh, km_per_day, horizon_km, 
     own = None
     if history.n_profiles >= cb.MIN_PROFILES:
         try:
-            own = cb.fit_history(history, growth, band=limits.band)
+            own = cb.fit_history(history, growth, band=limits.band, order_error=order_error)
         except InsufficientData:
             own = None
     return fc.forecast_history(
@@ -402,6 +403,15 @@ def forecast_cmd(
         str | None,
         typer.Option("--shapes", help=SHAPES_HELP),
     ] = None,
+    order_error: Annotated[
+        bool,
+        typer.Option(
+            "--order-error",
+            help="Calibrate with a per-order model error (each band order may differ from the "
+            "common multiplier; one the model gets wrong follows its own slope). Off by "
+            "default: measured worse on the forecast targets (growth.md §5.1).",
+        ),
+    ] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print the forecast as JSON.")] = False,
 ) -> None:
     """Forecast one wheel: predicted order levels vs distance, the distance and date of each
@@ -466,7 +476,7 @@ def forecast_cmd(
         result = run_forecast(
             history, growth, limits=limits, speed_kmh=v_max, km_per_day=km_per_day,
             horizon_km=horizon_km, mode=mode, prior=prior, axlebox=axlebox, risk=risk,
-            shapes=shapes_option(physics_only, shapes),
+            shapes=shapes_option(physics_only, shapes), order_error=order_error,
         )  # fmt: skip
     except InvalidInput as exc:
         fail(exc.message)

@@ -41,8 +41,9 @@ def _files(tmp_path):
 
 def test_trailer_rates_order_20_follows_its_measured_slope(tmp_path):
     hist, growth = _files(tmp_path)
-    res = CliRunner().invoke(cli, ["forecast", "--history", str(hist), "--growth-csv",
-                                   str(growth), "--speed-kmh", "300", "--json"])  # fmt: skip
+    args = ["forecast", "--history", str(hist), "--growth-csv", str(growth), "--speed-kmh",
+            "300", "--json"]  # fmt: skip
+    res = CliRunner().invoke(cli, [*args, "--order-error"])
     assert res.exit_code == 0, res.output
     doc = json.loads(res.stdout)
     own = doc["calibration"]["own"]
@@ -69,3 +70,11 @@ def test_trailer_rates_order_20_follows_its_measured_slope(tmp_path):
     oor = th["en15313_oor"]["distance_km"]
     assert oor is None or oor > th["order_level_alarm"]["distance_km"]
     assert not math.isnan(doc["calibration"]["multiplier"])
+    assert any("order by order" in n for n in doc["notes"])
+    # without --order-error (the default): the one multiplier, EN 15313 first at ≈ 28 650 km
+    res = CliRunner().invoke(cli, args)
+    assert res.exit_code == 0, res.output
+    old = json.loads(res.stdout)
+    assert old["calibration"]["multiplier"] == own["common_multiplier"]
+    assert old["limiting_threshold"] == "en15313_oor"
+    assert old["recommended_reprofiling_central_distance_km"] < 0.6 * hand

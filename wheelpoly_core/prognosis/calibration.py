@@ -35,10 +35,11 @@ non-negative coefficients and weights 1/σ⁴ (var e² = 2σ⁴), iterated four 
 Misfit of the model (a growth that is not exponential, a background under the polygon) ends up
 in σ_r and σ_a, so it widens the band instead of hiding.
 
-Per-order model error (:mod:`~wheelpoly_core.prognosis.order_error`): each order's rate may
+Per-order model error (``order_error=True``, :mod:`~wheelpoly_core.prognosis.order_error`;
+not the default, growth.md §5.1): each order's rate may
 differ from m·g_j by δ_j ~ N(0, τ_o²), τ_o² by a DerSimonian–Laird moment estimator across the
 wheel's band orders; where τ_o² > 0, ``multiplier`` is the random-effects m (weights
-1/(v_j + τ_o²)) and each order is forecast at its BLUP rate (:meth:`WheelFit.order_rates`), so
+1/(v_j + τ_o²)) and each order is forecast at its BLUP rate (:meth:`Calibration.order_rates`), so
 an order the growth source gets wrong follows its own slope and does not set m for the
 others; where τ_o² = 0 the fit above is returned unchanged.
 
@@ -160,14 +161,10 @@ class WheelFit:
     noise_db : float
         σ_r, the multiplicative (repeatability) scatter of a level [dB].
     n_profiles, n_orders, dof : int
-    order_tau : float
-        τ_o, the per-order model error [dB per 1 000 km] (:mod:`~wheelpoly_core.prognosis.
-        order_error`); 0 when the orders agree with the one multiplier, and then
-        ``multiplier`` and ``stderr`` are the one-multiplier fit's; > 0: the random-effects m.
-    order_slope, order_var : tuple of float or None
-        Each band order's own slope b_j [dB per 1 000 km] and its variance v_j.
-    common_multiplier : float or None
-        The one-multiplier fit's m̂ (equal to ``multiplier`` when τ_o = 0).
+    order_tau, order_slope, order_var, common_multiplier :
+        With ``fit_wheel(order_error=True)``: τ_o [dB per 1 000 km] (0: ``multiplier`` and
+        ``stderr`` the one-multiplier fit's; > 0: the random-effects m), each band order's b_j
+        and v_j, and the one-multiplier m̂ (``order_error`` module); else 0 / None.
     """
 
     multiplier: float
@@ -181,13 +178,6 @@ class WheelFit:
     order_slope: tuple[float, ...] | None = None
     order_var: tuple[float, ...] | None = None
     common_multiplier: float | None = None
-
-    def order_rates(self, multiplier: float, g) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(r_j, λ_j, v_j) of the band orders at the calibrated *multiplier* and growth *g*
-        (J,) (``order_error.fit_order_rates``: r = m·g, λ = 0 where τ_o = 0)."""
-        from wheelpoly_core.prognosis.order_error import fit_order_rates
-
-        return fit_order_rates(self, multiplier, g)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -230,6 +220,7 @@ def fit_wheel(
     min_profiles: int = MIN_PROFILES,
     min_signal_um: float = 1.0,
     signal_ratio: float = 3.0,
+    order_error: bool = False,
 ) -> WheelFit:
     """Weighted least-squares growth multiplier of one wheel (module docstring); the fit of
     the same inputs is kept (a digest of the arrays' bytes and the parameters; failures are
@@ -251,6 +242,9 @@ def fit_wheel(
         the one largest order).  The level of an order that stays in the background roughness
         is log-Rayleigh distributed (down to −40 dB and below), which the level-noise model
         does not describe; such orders still enter m̂, with their small weights.
+    order_error : bool
+        Also fit the per-order model error (:mod:`~wheelpoly_core.prognosis.order_error`;
+        off by default: measured worse on ``benchmarks/forecast_targets.py``, growth.md §5.1).
 
     Raises
     ------
@@ -262,7 +256,7 @@ def fit_wheel(
     d = np.asarray(mileage_km, dtype=float)
     a = np.asarray(amplitude_um, dtype=float)
     g = np.asarray(growth_db_per_1000km, dtype=float)
-    params = (int(min_profiles), float(min_signal_um), float(signal_ratio))
+    params = (int(min_profiles), float(min_signal_um), float(signal_ratio), bool(order_error))
     key = _fit_key(d, a, g, params)
     with _fit_lock:
         hit = _FIT_CACHE.get(key)
@@ -284,6 +278,7 @@ def _fit_wheel(
     min_profiles: int,
     min_signal_um: float,
     signal_ratio: float,
+    order_error: bool = False,
 ) -> WheelFit:
     """:func:`fit_wheel`, computed."""
     d = mileage_km / 1e3
@@ -340,6 +335,9 @@ def _fit_wheel(
             e2[:, keep], q[:, keep], 1.0 / (var_r + var_a * q[:, keep])
         )
     var_m = float((g**2 * (w0**2 * dd**2 * (var_r + var_a * q)).sum(axis=0)).sum()) / s0**2
+    fit = WheelFit(m, math.sqrt(var_m), math.sqrt(var_a), math.sqrt(var_r), k, j, dof)
+    if not order_error:
+        return fit
     # the per-order model error (order_error): with τ_o² > 0 the random-effects m; with
     # τ_o² = 0 the one-multiplier fit as it is
     om = order_model(d, lv, a, g, math.sqrt(var_r), math.sqrt(var_a))
@@ -498,11 +496,10 @@ class Calibration:
 
     def order_rates(self, g) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(r_j, λ_j, v_j) of the band orders with growth rates *g* (J,) at m = ``multiplier``
-        (:meth:`WheelFit.order_rates`; m·g, λ = 0 without an own fit or with τ_o = 0)."""
-        g = np.asarray(g, dtype=float)
-        if self.own is None:
-            return self.multiplier * g, np.zeros_like(g), np.zeros_like(g)
-        return self.own.order_rates(self.multiplier, g)
+        (``order_error.fit_order_rates``: m·g, λ = 0 without a per-order model error)."""
+        from wheelpoly_core.prognosis.order_error import fit_order_rates
+
+        return fit_order_rates(self.own, self.multiplier, g)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -597,12 +594,13 @@ def calibrate(
     )
 
 
-def fit_history(history: WheelHistory, growth, *, band: tuple[int, int] = (10, 30)) -> WheelFit:
+def fit_history(history: WheelHistory, growth, *, band=(10, 30), order_error=False) -> WheelFit:
     """:func:`fit_wheel` of a history's band orders; *growth* as in
     :func:`wheelpoly_core.prognosis.growth.growth_for` (an array by order or a callable)."""
     orders = np.arange(int(band[0]), int(band[1]) + 1)
     g = growth_for(growth, orders, history.radius_m)
-    return fit_wheel(history.mileage_km, band_amplitudes(history, band), g)
+    a = band_amplitudes(history, band)
+    return fit_wheel(history.mileage_km, a, g, order_error=order_error)
 
 
 def calibrate_fleet(
@@ -611,6 +609,7 @@ def calibrate_fleet(
     *,
     band: tuple[int, int] = (10, 30),
     quantiles: tuple[float, float] = DEFAULT_BAND,
+    order_error: bool = False,
 ) -> tuple[dict[str, Calibration], FleetPrior | None]:
     """Calibrate every wheel of one fleet: own fits, the fleet prior from them, pooling.
 
@@ -624,6 +623,8 @@ def calibrate_fleet(
         Orders fitted (the operator band).
     quantiles : (float, float)
         Band of the calibrations.
+    order_error : bool
+        Fit the per-order model error (:func:`fit_wheel`).
 
     Returns
     -------
@@ -637,7 +638,7 @@ def calibrate_fleet(
         fit = None
         if h.n_profiles >= MIN_PROFILES:
             try:
-                fit = fit_history(h, growth, band=band)
+                fit = fit_history(h, growth, band=band, order_error=order_error)
             except InsufficientData:
                 fit = None
         fits[h.key] = fit

@@ -215,8 +215,7 @@ class Forecast:
             "axlebox_model": self.axlebox.to_dict() if self.axlebox else None,
             "oor_definition": self.oor_definition,
             "notes": list(self.notes),
-            # the calibration turned the growth model's sign (issue 14, item 7): said, never
-            # silently followed
+            # a negative m turned the model's sign: said, never silently (issue 14, item 7)
             "model_disagrees": bool(c.multiplier < 0),
             "trajectory": self.trajectory.to_dict(),
         }
@@ -577,6 +576,7 @@ def forecast_history(
             history.mileage_km, band_amplitudes(history, band), g, calibration.multiplier,
             prior=calibration.prior, own=own_records, fleet=fleet_records,
             candidates=candidates, physics_rate=calibration.order_rates(g)[0],
+            order_error=calibration.own is not None and calibration.own.order_slope is not None,
         )  # fmt: skip
     return forecast_profile(
         start_profile(history.analyses[-1]),

@@ -278,10 +278,12 @@ def skill_records(
     *,
     prior=None,
     max_origins: int = MAX_ORIGINS,
+    order_error: bool = False,
 ) -> SkillRecords:
     """The wheel's held-out errors (module docstring) from its band-order amplitudes
     (K, J) [µm 0-peak] at *mileage_km* (K,) and the physics growth g_j of the same orders
-    [dB per 1 000 km] at multiplier 1; *prior* the fleet prior of the multiplier (or None)."""
+    [dB per 1 000 km] at multiplier 1; *prior* the fleet prior of the multiplier (or None);
+    *order_error*: the refits with the per-order model error (``calibration.fit_wheel``)."""
     from wheelpoly_core.errors import WheelpolyError
     from wheelpoly_core.prognosis import calibration as cb
 
@@ -298,7 +300,7 @@ def skill_records(
         own = None
         if t >= cb.MIN_PROFILES:
             try:
-                own = cb.fit_wheel(d[:t], a[:t], g)
+                own = cb.fit_wheel(d[:t], a[:t], g, order_error=order_error)
             except (WheelpolyError, ValueError, FloatingPointError):
                 own = None
         deltas = shape_deltas(d[:t], a[:t], cb.calibrate(own, prior).order_rates(g)[0])
@@ -440,19 +442,21 @@ def plan_shapes(
     fleet: SkillRecords | None = None,
     candidates: Sequence[str] = SHAPES,
     physics_rate=None,
+    order_error: bool = False,
 ) -> ShapePlan:
     """The :class:`ShapePlan` of a wheel from its band-order history (module docstring):
     its own records (computed unless given), the weights with the fleet's records, the shapes
     fitted on all K profiles (a shape needs one profile more than its fit does; with 1–2
     profiles the physics alone). *candidates*: the shapes it may weigh (:func:`shape_set`);
     when none of them can be fitted yet, the physics alone. *physics_rate*: the band orders'
-    calibrated rates (``Calibration.order_rates``; default *multiplier* × g)."""
+    calibrated rates (``Calibration.order_rates``; default *multiplier* × g); *order_error*
+    as for :func:`skill_records`."""
     d = np.asarray(mileage_km, dtype=float)
     a = np.asarray(amplitude_um, dtype=float)
     g = np.asarray(growth_db_per_1000km, dtype=float)
     k = d.size
     if own is None:
-        own = skill_records(d, a, g, prior=prior)
+        own = skill_records(d, a, g, prior=prior, order_error=order_error)
     fleet = fleet.thinned() if fleet is not None else SkillRecords.empty()
     available = [s for s in ("physics", *FITTED_SHAPES)
                  if s in candidates and (s == "physics" or k > min_points(s))]  # fmt: skip

@@ -51,6 +51,11 @@ across its J band orders, not pooled over the fleet: which order the model gets 
 property of the wheel's own polygon (the order that grows), and a wheel without a fleet (the
 CLI) needs it too; J = 21 orders give 20 degrees of freedom.
 
+Opt-in (``calibration.fit_wheel(order_error=True)``, ``wheelpoly forecast --order-error``):
+on ``benchmarks/forecast_targets.py`` with the generic screening source it made the central
+forecast and the recommendations later (late by > 20 %: 50 → 59 % central, 15 → 21 % at the
+default risk, k = 3; docs/decisions/growth.md §5.1), so it is not the default.
+
 References
 ----------
 .. [1] DerSimonian R., Laird N. (1986), Meta-analysis in clinical trials. Controlled Clinical
@@ -207,7 +212,7 @@ def order_model(d_kkm, level_db, amplitude_um, g, noise_db: float, noise_um: flo
 
 
 def fit_order_rates(fit, multiplier: float, g) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(r_j, λ_j, v_j) of the band orders of a ``WheelFit`` *fit* at the calibrated
+    """(r_j, λ_j, v_j) of the band orders of a ``WheelFit`` *fit* (or None) at the calibrated
     *multiplier* (the wheel's m, pooled with its fleet or not) and growth rates *g* (J,): the
     BLUP of :func:`blup_rates`; r = m·g and λ = v = 0 where τ_o = 0.
 
@@ -219,7 +224,7 @@ def fit_order_rates(fit, multiplier: float, g) -> tuple[np.ndarray, np.ndarray, 
     from wheelpoly_core.errors import InvalidParameter
 
     g = np.asarray(g, dtype=float)
-    if fit.order_tau <= 0.0 or fit.order_slope is None or fit.order_var is None:
+    if fit is None or fit.order_tau <= 0.0 or fit.order_slope is None or fit.order_var is None:
         return multiplier * g, np.zeros_like(g), np.zeros_like(g)
     if len(fit.order_slope) != g.size:
         raise InvalidParameter(

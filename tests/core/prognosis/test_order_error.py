@@ -88,12 +88,16 @@ def test_blup_and_random_effects_with_one_order_off_the_model():
     assert abs(m_fe - m) > 5 * abs(om.multiplier - m)
     # through fit_wheel: the random-effects m replaces the one-multiplier fit's, and the
     # calibration forecasts each band order at its BLUP rate
-    fit = cb.fit_wheel(d, a, g)
+    fit = cb.fit_wheel(d, a, g, order_error=True)
     assert fit.order_tau > 0 and fit.multiplier != fit.common_multiplier
     assert abs(fit.multiplier - m) < abs(fit.common_multiplier - m)
     rates, lam_fit, _ = cb.calibrate(fit).order_rates(g)
     assert abs(rates[off] - b_true[off]) < 0.01 * delta
     assert lam_fit[off] > 0.99
+    # off (the default): the one-multiplier fit, every order at m̂·g
+    plain = cb.fit_wheel(d, a, g)
+    assert plain.multiplier == fit.common_multiplier and plain.order_slope is None
+    assert np.array_equal(cb.calibrate(plain).order_rates(g)[0], plain.multiplier * g)
 
 
 def test_tau_zero_leaves_the_one_multiplier_calibration_as_it_was():
@@ -102,9 +106,11 @@ def test_tau_zero_leaves_the_one_multiplier_calibration_as_it_was():
     g = np.linspace(-0.2, 0.2, 21) + 0.013
     amp0 = np.linspace(1.0, 8.0, 21)
     d, a = _exact_history(g, 1.5, amp0=amp0)
-    fit = cb.fit_wheel(d, a, g)
+    fit = cb.fit_wheel(d, a, g, order_error=True)
+    plain = cb.fit_wheel(d, a, g)
     assert fit.order_tau == 0.0
-    assert fit.multiplier == fit.common_multiplier
+    assert fit.multiplier == fit.common_multiplier == plain.multiplier
+    assert fit.stderr == plain.stderr and fit.noise_db == plain.noise_db
     assert fit.multiplier == pytest.approx(1.5, rel=1e-9)
     cal = cb.calibrate(fit)
     r, lam, _ = cal.order_rates(g)
@@ -113,7 +119,7 @@ def test_tau_zero_leaves_the_one_multiplier_calibration_as_it_was():
     assert np.array_equal(r0, 1.5 * g) and not lam0.any()
     # a fit with a model error but τ_o = 0 stored (a fit of before this model): m·g
     old = cb.WheelFit(1.2, 0.1, 0.1, 0.1, 4, 21, 62)
-    assert np.array_equal(old.order_rates(1.2, g)[0], 1.2 * g)
+    assert np.array_equal(oe.fit_order_rates(old, 1.2, g)[0], 1.2 * g)
 
 
 def test_background_level_variance_is_log_rayleigh():
