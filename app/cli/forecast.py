@@ -15,6 +15,13 @@ from typing import Annotated, Any
 
 import typer
 
+from app.cli._car_options import (
+    CarOption,
+    DutyCycleOption,
+    SetsOption,
+    TrainsetOption,
+    model_options,
+)
 from app.cli._root import cli, fail, read_input, read_text_input
 
 SHAPES_HELP = (
@@ -190,10 +197,49 @@ def settings_risk() -> float:
         fail(f"settings: {exc}")
 
 
+def _model_growth(speed_kmh, distribution, *, car, duty_cycle, trainset, sets):
+    """The screening growth source with ``--car``/``--duty-cycle``/``--trainset-type``/
+    ``--set`` (as ``wheelpoly screen`` resolves them): the car type's duty-cycle screening
+    (``duty_screening.car_type_growth_source``), or the screening of the scenario and
+    condition as ``--set`` changes them."""
+    from wheelpoly_core import prognosis as fc
+    from wheelpoly_core.errors import InvalidInput
+    from wheelpoly_core.wear import duty_screening as dsc
+
+    try:
+        cruise = dsc.cruise_speed_kmh(speed_kmh, distribution)
+    except InvalidInput as exc:
+        fail(exc.message)
+    opts = model_options(None, sets, car=car, duty_cycle=duty_cycle, trainset_type=trainset,
+                         speed_kmh=cruise)  # fmt: skip
+    try:
+        if opts.car_type is None:
+            return fc.screening_growth(
+                speed_kmh, speed_distribution=distribution, scenario=opts.scenario,
+                condition=opts.condition,
+            )  # fmt: skip
+        return dsc.car_type_growth_source(
+            opts.car_type, speed_kmh=speed_kmh, speed_distribution=distribution,
+            duty_cycle=opts.duty_cycle, trainset_type=opts.trainset_type,
+            scenario=opts.base_scenario, overrides=opts.overrides, condition=opts.condition,
+        )  # fmt: skip
+    except InvalidInput as exc:
+        fail(exc.message)
+
+
 def _growth(mode: str, speed_kmh, distribution, growth_csv: Path | None, *, history=None,
-            wheel: str = "1L", iterations: int = 50):  # fmt: skip
+            wheel: str = "1L", iterations: int = 50, model=None):  # fmt: skip
     from wheelpoly_core import prognosis as fc
 
+    if model and any(v for v in model.values()):
+        given = [f"--{k.replace('_', '-')}" for k, v in model.items() if v]
+        given = [("--trainset-type" if g == "--trainset" else g) for g in given]
+        if growth_csv is not None:
+            fail(f"{given[0]}: not with --growth-csv (the rates are given there)")
+        if mode == "full":
+            fail(f"{given[0]}: --mode screening only (the wear loop's car and condition: "
+                 "`wheelpoly wear-iterate --car ... --set ...`)")  # fmt: skip
+        return _model_growth(speed_kmh, distribution, **model)
     if growth_csv is not None:
         return read_growth_csv(growth_csv)
     if mode == "full":
@@ -412,11 +458,17 @@ def forecast_cmd(
             "default: measured worse on the forecast targets (growth.md §5.1).",
         ),
     ] = False,
+    car: CarOption = None,
+    duty_cycle: DutyCycleOption = None,
+    trainset: TrainsetOption = None,
+    sets: SetsOption = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the forecast as JSON.")] = False,
 ) -> None:
     """Forecast one wheel: predicted order levels vs distance, the distance and date of each
     threshold (order level watch/alarm, EN 15313 out-of-round) with its band, and the
-    recommended re-profiling mileage."""
+    recommended re-profiling mileage. ``--car``/``--duty-cycle``/``--set``: the screening
+    growth of that car type over its duty cycle, or of the changed model (as ``wheelpoly
+    screen``)."""
     from app.cli.screen import read_speed_distribution
     from wheelpoly_core import prognosis as fc
     from wheelpoly_core.errors import InvalidInput
@@ -470,8 +522,9 @@ def forecast_cmd(
             )  # fmt: skip
         except InvalidInput as exc:
             fail(exc.message)
+    model = {"car": car, "duty_cycle": duty_cycle, "trainset": trainset, "sets": sets}
     growth = _growth(mode, speed_kmh, dist, growth_csv, history=history, wheel=wheel,
-                     iterations=iterations)  # fmt: skip
+                     iterations=iterations, model=model)  # fmt: skip
     try:
         result = run_forecast(
             history, growth, limits=limits, speed_kmh=v_max, km_per_day=km_per_day,

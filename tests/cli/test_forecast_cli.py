@@ -241,3 +241,37 @@ def test_backtest_json_equals_the_library(tmp_path, monkeypatch):
     for key in ("median_abs_error_db", "p90_abs_error_db", "median_abs_error_km_to_alarm",
                 "coverage_of_band"):  # fmt: skip
         assert key in doc
+
+
+def test_forecast_car_and_duty_cycle_use_the_screen_rates(tmp_path):
+    """``--car trailer --duty-cycle coasting``: the forecast's growth rates at multiplier 1
+    (its m·g_n over its m) are the rates ``wheelpoly screen --car trailer --duty-cycle
+    coasting`` prints for orders 1-40 at the same speed and radius, to 1e-3 dB per 1 000 km
+    (the forecast's growth source interpolates the receptance table it builds at 2 Hz
+    spacing, the screen evaluates it at each passing frequency: ≈ 0.5 % of the largest rate);
+    ``--set`` without ``--car`` changes the screening model; misuse is a one-line error."""
+    hist, growth = write_history(tmp_path)
+    common = ("--speed-kmh", 300, "--radius-m", 0.43)
+    car = ("--car", "trailer", "--duty-cycle", "coasting")
+    res = run("screen", *common, "--orders-max", 40, "--band", "10-30", *car, "--json")
+    assert res.exit_code == 0, res.output
+    screen = np.array([r["growth_db_per_1000km"] for r in json.loads(res.stdout)["orders"]])
+    a = run("forecast", "--history", hist, *common, *car, "--json", "--physics-only")
+    assert a.exit_code == 0, a.output
+    doc = json.loads(a.stdout)
+    g = np.array(doc["growth_db_per_1000km"]) / doc["calibration"]["multiplier"]
+    assert np.abs(g - screen).max() < 1e-3, np.abs(g - screen).max()
+    assert np.abs(screen).max() > 0.05  # the comparison is not of zeros
+    # --set alone: the screening of the changed track (not the default's rates)
+    d0 = json.loads(run("forecast", "--history", hist, *common, "--json",
+                        "--physics-only").stdout)  # fmt: skip
+    d1 = run("forecast", "--history", hist, *common, "--json", "--physics-only",
+             "--set", "track.pad_damping=130e3")  # fmt: skip
+    assert d1.exit_code == 0, d1.output
+    assert json.loads(d1.stdout)["growth_db_per_1000km"] != d0["growth_db_per_1000km"]
+    for args, text in (((*car, "--growth-csv", growth), "--car: not with --growth-csv"),
+                       (("--duty-cycle", "coasting"), "give the car type too"),
+                       (("--car", "tram"), "unknown car type 'tram'"),
+                       ((*car, "--mode", "full"), "--mode screening only")):  # fmt: skip
+        res = run("forecast", "--history", hist, *common, *args)
+        assert res.exit_code != 0 and text in res.output, (args, res.output)
