@@ -25,13 +25,13 @@ between its phases are checked again by the next run.
 from __future__ import annotations
 
 import logging
-import threading
 import time
 from dataclasses import dataclass
 
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.core.config import Settings
+from app.core.periodic import PeriodicTask
 from app.db import repositories as repo
 from app.db.sample_files import SampleStore, sample_key, store_for
 from app.db.session import writing
@@ -116,34 +116,24 @@ def collect_orphans(
     return report
 
 
-class SampleCollector:
+class SampleCollector(PeriodicTask):
     """Runs :func:`collect_orphans` every ``samples_gc_interval_s`` in a daemon thread (the
     first run one interval after the start; several processes may run it at once: a file
     another collector moved first is skipped)."""
 
+    name = "sample-collector"
+    failure = "sample file collection failed"
+
     def __init__(self, factory: sessionmaker[Session], settings: Settings):
+        super().__init__(log)
         self.factory = factory
         self.settings = settings
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
 
-    def start(self) -> None:
-        if self.settings.samples_gc_interval_s <= 0 or self._thread is not None:
-            return
-        self._thread = threading.Thread(target=self._run, name="sample-collector", daemon=True)
-        self._thread.start()
+    def interval_s(self) -> float:
+        return self.settings.samples_gc_interval_s
 
-    def _run(self) -> None:
-        while not self._stop.wait(self.settings.samples_gc_interval_s):
-            try:
-                collect_orphans(self.factory, self.settings)
-            except Exception:  # never kill the thread; the next run tries again
-                log.exception("sample file collection failed")
-
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=5)
+    def run_once(self):
+        return collect_orphans(self.factory, self.settings)
 
 
 @dataclass(frozen=True)

@@ -30,13 +30,13 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-import threading
 from typing import Any
 
 import numpy as np
 from sqlalchemy.orm import Session
 
 from app.core.config import Settings
+from app.core.periodic import PeriodicTask
 from app.db import repositories as repo
 from app.db.models import ShapeChoice
 from app.db.session import writing
@@ -242,7 +242,7 @@ def _clean(obj):
     return obj
 
 
-class ShapeChooser:
+class ShapeChooser(PeriodicTask):
     """Re-makes the fleet's shape choice in a daemon thread (module docstring) every
     ``shape_choice_interval_s``, when ``forecast_shapes`` is ``auto`` and the latest stored
     choice (by any process) is older than the interval: so the choice follows the fleet's
@@ -250,27 +250,19 @@ class ShapeChooser:
     a run that finds nothing to choose on (422) or too few scored wheels stores nothing."""
 
     FIRST_S = 900.0
+    name = "shape-chooser"
+    failure = "automatic shape choice failed"
 
     def __init__(self, factory, settings: Settings):
+        super().__init__(log)
         self.factory = factory
         self.settings = settings
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
 
-    def start(self) -> None:
-        if self.settings.shape_choice_interval_s <= 0 or self._thread is not None:
-            return
-        self._thread = threading.Thread(target=self._run, name="shape-chooser", daemon=True)
-        self._thread.start()
+    def interval_s(self) -> float:
+        return self.settings.shape_choice_interval_s
 
-    def _run(self) -> None:
-        wait = min(self.FIRST_S, self.settings.shape_choice_interval_s)
-        while not self._stop.wait(wait):
-            wait = self.settings.shape_choice_interval_s
-            try:
-                self.run_once()
-            except Exception:  # never kill the thread; the next run tries again
-                log.exception("automatic shape choice failed")
+    def first_s(self) -> float:
+        return min(self.FIRST_S, self.interval_s())
 
     def due(self, session: Session) -> bool:
         """``auto`` is set and no choice is younger than the interval."""
@@ -300,8 +292,3 @@ class ShapeChooser:
         log.info("automatic shape choice: %s (%s)", doc["choice"]["spec"],
                  "stored" if stored else doc["choice"]["reason"])  # fmt: skip
         return doc
-
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=5)

@@ -182,3 +182,45 @@ def test_the_background_chooser_with_nothing_to_choose_on_stores_nothing(app):
     assert chooser.run_once() is None  # no wheel at all: the 422 is logged, not raised
     with app.state.sessionmaker() as session:
         assert repo.latest_shape_choice(session) is None
+
+
+def test_periodic_task_runs_on_its_interval_and_survives_a_failure(caplog):
+    """``PeriodicTask._run`` with a fake wait: the first wait is ``first_s``, then the
+    interval; a failing run is logged and the next one still runs; an interval ≤ 0 never
+    starts a thread."""
+    import logging
+
+    from app.core.periodic import PeriodicTask
+
+    calls, waits = [], []
+
+    class Task(PeriodicTask):
+        failure = "task failed"
+
+        def interval_s(self):
+            return 60.0
+
+        def first_s(self):
+            return 5.0
+
+        def run_once(self):
+            calls.append(len(waits))
+            if len(calls) == 1:
+                raise RuntimeError("boom")
+
+    def wait(delay):
+        waits.append(delay)
+        return len(waits) > 3  # stop at the fourth wait
+
+    with caplog.at_level(logging.ERROR):
+        Task(logging.getLogger("t"))._run(wait)
+    assert waits == [5.0, 60.0, 60.0, 60.0] and calls == [1, 2, 3]
+    assert "task failed" in caplog.text
+
+    class Off(Task):
+        def interval_s(self):
+            return 0.0
+
+    off = Off()
+    off.start()
+    assert off._thread is None
