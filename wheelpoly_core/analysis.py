@@ -215,6 +215,7 @@ class _Settings:
     curvature_radius_mm: float | None
     third_octave: bool
     flat_options: dict[str, Any]
+    flats: bool = True
 
 
 @dataclass(frozen=True)
@@ -468,7 +469,7 @@ def _analyze_track(
         peak_to_peak_um=defects.peak_to_peak_um(p),
         peak_to_peak_without_order1_um=defects.peak_to_peak_um(rev.without_order1_um),
         max_deviation_from_mean_um=defects.max_deviation_from_mean_um(p),
-        flats=_track_flats(rev, x, circle, dx, track_mm),
+        flats=_track_flats(rev, x, circle, dx, track_mm) if s.flats else [],
         mean_squares_um2=rev.mean_squares_um2,
     )
 
@@ -515,6 +516,7 @@ def analyze_profile(
     curvature_radius_mm: float | None = None,
     third_octave: bool = True,
     flat_options: dict[str, Any] | None = None,
+    flats: bool = True,
 ) -> ProfileAnalysis:
     """Analyse a roughness profile: order spectrum, peak-to-peak, flats, third-octave bands.
 
@@ -553,6 +555,10 @@ def analyze_profile(
         Compute the one-third-octave spectrum.
     flat_options : dict, optional
         Keyword arguments for :func:`wheelpoly_core.defects.detect_flats`.
+    flats : bool
+        Search for flats (default).  ``False`` skips the search (``flats`` is then empty,
+        not "none found"): for a caller that reads only the orders and the tracks' profiles,
+        e.g. a forecast's start, where the search is ~60 % of the analysis.
     """
     settings = _Settings(
         max_order=max_order,
@@ -564,6 +570,7 @@ def analyze_profile(
         curvature_radius_mm=curvature_radius_mm,
         third_octave=third_octave,
         flat_options=dict(flat_options or {}),
+        flats=bool(flats),
     )
     s = _check_settings(profile, settings, circumference_mm)
     warnings: list[str] = []

@@ -429,9 +429,10 @@ def resolve_start(inputs: WheelInputs) -> WheelInputs:
         )
         if "track_mm" in arrays:
             kwargs["track_mm"] = arrays["track_mm"]
-        # the forecast starts from the orders and the tracks' profiles: no third-octave bands
+        # the forecast starts from the orders and the tracks' profiles: no third-octave bands,
+        # no flat search
         analysis = analyze_profile(
-            RoughnessProfile(**kwargs), radius_m=ref.radius_m, third_octave=False
+            RoughnessProfile(**kwargs), radius_m=ref.radius_m, third_octave=False, flats=False
         )
         start = start_profile(analysis)
     except Exception as exc:  # e.g. a partial revolution cannot start a forecast

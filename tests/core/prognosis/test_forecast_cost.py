@@ -303,5 +303,29 @@ def test_start_without_third_octave_bands_is_the_same_start(tracks):
     p = make_profile(x, rr, **kw)
     full = tr.start_profile(analyze_profile(p, radius_m=w.radius_m))
     lean = tr.start_profile(analyze_profile(p, radius_m=w.radius_m, third_octave=False))
+    leaner = tr.start_profile(
+        analyze_profile(p, radius_m=w.radius_m, third_octave=False, flats=False)
+    )
     for f in dataclasses.fields(full):
         assert np.array_equal(getattr(full, f.name), getattr(lean, f.name)), f.name
+        assert np.array_equal(getattr(full, f.name), getattr(leaner, f.name)), f.name
+
+
+def test_start_without_the_flat_search_on_a_wheel_with_a_flat():
+    """``flats=False`` (the worker's start): on the sample device export with a tread flat,
+    the full analysis finds it, the lean one searches nothing — and the start is the same,
+    array for array (the forecast never reads the flats)."""
+    from pathlib import Path
+
+    from wheelpoly_core.analysis import analyze_profile
+    from wheelpoly_core.formats import read_profile
+
+    path = Path(__file__).parents[3] / "sample_data" / "examples" / "profile_flat.dat"
+    r = read_profile(path.read_bytes())
+    prof = getattr(r, "profile", r)
+    full = analyze_profile(prof, radius_m=0.43)
+    lean = analyze_profile(prof, radius_m=0.43, third_octave=False, flats=False)
+    assert len(full.flats) >= 1 and lean.flats == []
+    a, b = tr.start_profile(full), tr.start_profile(lean)
+    for f in dataclasses.fields(a):
+        assert np.array_equal(getattr(a, f.name), getattr(b, f.name)), f.name
