@@ -104,7 +104,10 @@ def test_trailer_traction_row_is_refused():
         ds.growth_rates_duty_cycle(ORDERS, dc, car_type="trailer", speed_kmh=V)
 
 
-def test_prior_reuses_its_model_and_matches_the_exact_evaluation():
+def test_prior_reuses_its_model_and_matches_the_exact_evaluation(monkeypatch):
+    # the process-wide model cache starts empty here: a model another test built in this
+    # worker (e.g. a trailer coasting, one mode) must not be the one inspected below
+    monkeypatch.setattr(ds, "_MODELS", {})
     kw = {"speed_kmh": V, "max_order": 30}
     g1 = ds.car_type_growth("trailer", ORDERS, radius_m=0.42, **kw)
     n_models = len(ds._MODELS)
