@@ -32,7 +32,6 @@ import dataclasses
 import logging
 from typing import Any
 
-import numpy as np
 from sqlalchemy.orm import Session
 
 from app.core.config import Settings
@@ -40,6 +39,7 @@ from app.core.periodic import PeriodicTask
 from app.db import repositories as repo
 from app.db.models import ShapeChoice
 from app.db.session import writing
+from app.services.ingest.storage import json_ready
 
 __all__ = [
     "DEFAULT_MAX_HISTORIES",
@@ -221,7 +221,7 @@ def run_choice(
             row = repo.add_shape_choice(
                 session, shapes=choice.spec, chosen=True, meets_targets=choice.meets_targets,
                 reason=choice.reason, n_histories=len(histories), n_scored=choice.n_scored,
-                evidence=_clean(evidence), created_by_key_id=key_id,
+                evidence=json_ready(evidence), created_by_key_id=key_id,
             )  # fmt: skip
             session.commit()
         doc["stored"] = choice_doc(row)
@@ -229,17 +229,6 @@ def run_choice(
     doc["adopted"] = stored
     doc["applies"] = stored and (s.forecast_shapes or "").strip().lower() == AUTO
     return doc, stored
-
-
-def _clean(obj):
-    """JSON-safe: NaN/inf as None (a comparison row may hold them for an unscored set)."""
-    if isinstance(obj, dict):
-        return {k: _clean(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_clean(v) for v in obj]
-    if isinstance(obj, float) and not np.isfinite(obj):
-        return None
-    return obj
 
 
 class ShapeChooser(PeriodicTask):
