@@ -76,7 +76,7 @@ from wheelpoly_core.prognosis.limits import (
     AxleboxModel,
     Limits,
     Threshold,
-    first_crossing,
+    first_crossings,
 )
 from wheelpoly_core.prognosis.order_error import forecast_rates, order_error_note
 from wheelpoly_core.prognosis.recommendation import (
@@ -95,6 +95,7 @@ from wheelpoly_core.prognosis.trajectory import (
     Trajectory,
     oor_basis,
     oor_function,
+    oor_of_offsets,
     start_profile,
 )
 
@@ -263,25 +264,23 @@ def forecast_profile(
     def mileage(dist):
         return None if dist is None else float(start_mileage_km + dist)
 
-    def crossing(name, limit, unit, funs, note=None):
-        if limit is None:
-            return Threshold(name, None, unit, None, None, None, (None, None), (None, None),
-                             note or "no permitted value")  # fmt: skip
-        mid = first_crossing(funs["mid"], limit, grid)
-        early = first_crossing(funs["high"], limit, grid)
-        late = first_crossing(funs["low"], limit, grid)
-        early, mid, late = ordered_crossings(early, mid, late)
-        if late is None and early is not None:
-            note = "; ".join(filter(None, [note, open_late_end(horizon_km)]))
-        return Threshold(name, float(limit), unit, mid, mileage(mid), when(mid), (early, late),
-                         (mileage(early), mileage(late)), note)  # fmt: skip
-
     sc = ("mid", "low", "high")
-    lv_funs = {w: band_max(w) for w in sc}
-    thresholds = [
-        crossing("order_level_watch", limits.order_level_watch_db, "dB re 1 um", lv_funs),
-        crossing("order_level_alarm", limits.order_level_alarm_db, "dB re 1 um", lv_funs),
-    ]
+    funs = {"level": {w: band_max(w) for w in sc}}
+    # every threshold's three searches (mid, the early end on the high curves, the late end
+    # on the low ones) run together (first_crossings): each round's probes of all of them
+    # are evaluated in one pass (the level model once per scenario, one matrix product for
+    # the OOR probes), the same values as each search's own calls (one per probe before)
+    specs: list = []  # per threshold: (name, limit, unit, kind, note) or a Threshold
+
+    def crossing(name, limit, unit, kind, note=None):
+        if limit is None:
+            specs.append(Threshold(name, None, unit, None, None, None, (None, None),
+                                   (None, None), note or "no permitted value"))  # fmt: skip
+        else:
+            specs.append((name, limit, unit, kind, note))
+
+    crossing("order_level_watch", limits.order_level_watch_db, "dB re 1 um", "level")
+    crossing("order_level_alarm", limits.order_level_alarm_db, "dB re 1 um", "level")
     notes = [] if shapes_doc is None else list(shapes_doc.pop("notes"))
     speed = limits.en15313_speed_kmh if limits.en15313_speed_kmh is not None else speed_kmh
     if m < 0:
@@ -289,9 +288,11 @@ def forecast_profile(
     notes.extend(order_error_note(calibration, lo_b))
     if speed is not None:
         lim = en15313.oor_limit(speed_kmh=speed, diameter_m=2 * radius, table=en15313_table)
-        thresholds.append(crossing("en15313_oor", lim, "mm", {w: oor(w) for w in sc}))
+        funs["oor"] = {w: oor(w) for w in sc}
+        crossing("en15313_oor", lim, "mm", "oor")
     else:
         notes.append("EN 15313 out-of-round not checked: no operating speed given")
+    axle_levels: dict[str, float] = {}
     if axlebox is not None:
         for name, lim_g in (
             ("axlebox_rms_watch", limits.axlebox_rms_watch_g),
@@ -299,19 +300,78 @@ def forecast_profile(
         ):
             lv = axlebox.level_for(lim_g)
             if lv is None:
-                thresholds.append(
+                specs.append(
                     Threshold(name, float(lim_g), "g", None, None, None, (None, None),
                               (None, None), "correlation slope ≤ 0: no crossing predicted")
                 )  # fmt: skip
             else:
-                th = crossing(name, lv, "g", lv_funs)
-                thresholds.append(
-                    Threshold(th.name, float(lim_g), "g", th.distance_km, th.mileage_km, th.date,
-                              th.band_km, th.band_mileage_km,
-                              f"band maximum level {lv:.2f} dB by the axle-box correlation")
-                )  # fmt: skip
+                axle_levels[name] = float(lim_g)
+                crossing(name, lv, "g", "level")
     else:
         notes.append("axle-box thresholds not forecast: no fitted correlation given")
+    searches, keys = [], []
+    for spec in specs:
+        if not isinstance(spec, Threshold):
+            _, limit, _, kind, _ = spec
+            for w in ("mid", "high", "low"):
+                searches.append((funs[kind][w], limit))
+                keys.append((kind, w))
+
+    def evaluate(reqs):
+        """The values of the searches' points: the grid's from each function (kept), the
+        probes of every search in one pass."""
+        out: list = [None] * len(reqs)
+        probes = []
+        for k, (i, d) in enumerate(reqs):
+            if d is grid:
+                out[k] = searches[i][0](grid)
+            else:
+                probes.append(k)
+        if not probes:
+            return out
+        ds = [reqs[k][1] for k in probes]
+        d_all = np.concatenate(ds) if len(ds) > 1 else ds[0]
+        needed = {keys[reqs[k][0]][1] for k in probes}
+        off = {w: lm_grid.offsets(d_all, w) for w in sc if w in needed}
+        oor_rows = []
+        at = 0
+        for k, d in zip(probes, ds, strict=True):
+            kind, w = keys[reqs[k][0]]
+            o = off[w][at : at + d.size]
+            at += d.size
+            if kind == "level":
+                out[k] = (lm.level0[band_idx] + o[:, band_idx]).max(axis=1)
+            else:
+                oor_rows.append((k, o))
+        if oor_rows:
+            stacked = np.concatenate([o for _, o in oor_rows])
+            if not basis:
+                basis.append(oor_basis(start))
+            vals = oor_of_offsets(basis[0], lm_grid.level0, stacked)
+            at = 0
+            for k, o in oor_rows:
+                out[k] = vals[at : at + o.shape[0]]
+                at += o.shape[0]
+        return out
+
+    found = iter(first_crossings(searches, grid, evaluate))
+    thresholds = []
+    for spec in specs:
+        if isinstance(spec, Threshold):
+            thresholds.append(spec)
+            continue
+        name, limit, unit, _, note = spec
+        mid, early, late = next(found), next(found), next(found)
+        early, mid, late = ordered_crossings(early, mid, late)
+        if late is None and early is not None:
+            note = "; ".join(filter(None, [note, open_late_end(horizon_km)]))
+        if name in axle_levels:
+            note = f"band maximum level {limit:.2f} dB by the axle-box correlation"
+            limit = axle_levels[name]
+        thresholds.append(
+            Threshold(name, float(limit), unit, mid, mileage(mid), when(mid), (early, late),
+                      (mileage(early), mileage(late)), note)
+        )  # fmt: skip
     alarm = first_alarm(thresholds)
     d_dom = (
         alarm.central

@@ -7,7 +7,8 @@
 - :class:`Threshold`: the first crossing of one limit with its band (distances from the
   forecast's start [km], mileages since the re-profiling [km]).
 - :func:`first_crossing`: the first distance at which a function of distance reaches a limit,
-  on a grid refined to 1 m by a safeguarded regula falsi.
+  on a grid refined to 1 m by a safeguarded regula falsi; :func:`first_crossings`: several
+  such searches in lockstep, each round's probes evaluated together.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ __all__ = [
     "Limits",
     "Threshold",
     "first_crossing",
+    "first_crossings",
 ]
 
 #: Thresholds whose crossing fixes the recommended re-profiling.
@@ -157,7 +159,51 @@ def first_crossing(fun, limit: float, grid: np.ndarray) -> float | None:
     fun(hi) ≥ limit and a point < limit within the tolerance below it, as plain bisection
     to the same tolerance gives, in about 3–6 calls of *fun* instead of ~23.
     """
-    v = fun(grid)
+    search = _search(limit, grid)
+    try:
+        d = next(search)
+        while True:
+            d = search.send(fun(d))
+    except StopIteration as stop:
+        return stop.value
+
+
+def first_crossings(searches, grid: np.ndarray, evaluate=None) -> list[float | None]:
+    """``[first_crossing(fun, limit, grid) for fun, limit in searches]``, the searches run
+    in lockstep: each round's points of every unfinished search (its grid first, then its
+    probes) are asked of *evaluate* in one call, ``evaluate([(i, d), ...])`` → the values
+    ``searches[i][0](d)`` of each, in that order (default: each *fun* called on its own).
+    The same steps as :func:`first_crossing` search by search, so the same crossings when
+    *evaluate* gives the values each *fun* gives; a forecast evaluates the probes of its
+    nine searches together (one level model and one matrix product per round instead of
+    one per probe: the probes were most of a fleet job's forecast CPU)."""
+    if evaluate is None:
+
+        def evaluate(reqs):
+            return [searches[i][0](d) for i, d in reqs]
+
+    out: list[float | None] = [None] * len(searches)
+    live: dict[int, Any] = {}
+    asked: list[tuple[int, np.ndarray]] = []
+    for i, (_, limit) in enumerate(searches):
+        live[i] = _search(limit, grid)
+        asked.append((i, next(live[i])))
+    while asked:
+        values = evaluate(asked)
+        nxt = []
+        for (i, _), v in zip(asked, values, strict=True):
+            try:
+                nxt.append((i, live[i].send(v)))
+            except StopIteration as stop:
+                out[i] = stop.value
+        asked = nxt
+    return out
+
+
+def _search(limit: float, grid: np.ndarray):
+    """:func:`first_crossing`'s steps as a generator: yields the points to evaluate (the
+    grid, then each pair of probes), is sent their values, returns the crossing."""
+    v = yield grid
     hit = np.nonzero(v >= limit)[0]
     if hit.size == 0:
         return None
@@ -179,7 +225,7 @@ def first_crossing(fun, limit: float, grid: np.ndarray) -> float | None:
             x = lo + width * (-f_lo) / (f_hi - f_lo)
         x = min(max(x, lo + half), hi - half)
         pts = np.array([x - half, x + half])
-        fv = np.asarray(fun(pts), dtype=float) - limit
+        fv = np.asarray((yield pts), dtype=float) - limit
         if fv[0] >= 0.0:  # the crossing is below the probes
             hi, f_hi = float(pts[0]), float(fv[0])
             if side == 1:

@@ -31,6 +31,7 @@ __all__ = [
     "Trajectory",
     "oor_basis",
     "oor_function",
+    "oor_of_offsets",
     "start_profile",
 ]
 
@@ -296,6 +297,32 @@ def oor_basis(start: StartProfile) -> OorBasis:
     return OorBasis(p0.reshape(-1), basis.reshape(n_max, -1), x0.shape[0], p0.shape[-1])
 
 
+def oor_of_offsets(ob: OorBasis, level0: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """Peak-to-peak [mm] (P,) of the predicted profiles whose orders' level changes are the
+    rows of *offsets* (P, J) [dB] from the levels *level0* (J,) (largest over the tracks;
+    levels capped at :data:`MAX_LEVEL_DB`): :func:`oor_function`'s values, row by row the
+    same whatever rows are asked together (a forecast's crossing searches ask their probes
+    of every scenario in one call)."""
+    # the predicted profile of each track: p(θ, d) = p₀(θ) + Σ_n (f_n(d) − 1)·c_n(θ) (see
+    # OorBasis): the same numbers as the inverse DFT of the scaled spectrum, 2–4× faster
+    basis_jm, p0_flat, n_tracks, n = ob.basis, ob.p0, ob.n_tracks, ob.n_kept
+    # points evaluated in blocks of at most _OOR_BLOCK_VALUES predicted samples: the
+    # (P, T·N) predicted profiles never exist whole (101 trajectory points × 4 096 angles
+    # were 3.3 MB per track, the largest allocation of an upload)
+    block = max(1, _OOR_BLOCK_VALUES // max(1, basis_jm.shape[1]))
+    # levels capped at MAX_LEVEL_DB (no overflow for absurd extrapolations)
+    off = np.minimum(offsets, MAX_LEVEL_DB - level0)
+    fac = 10.0 ** (off / 20.0) - 1.0  # (P, J)
+    out = np.empty(fac.shape[0])
+    for i in range(0, fac.shape[0], block):
+        fb = fac[i : i + block]
+        p = _unthreaded_matmul(fb, basis_jm)
+        p += p0_flat
+        p = p.reshape(fb.shape[0], n_tracks, n)
+        out[i : i + block] = (p.max(axis=-1) - p.min(axis=-1)).max(axis=-1) / 1e3
+    return out
+
+
 _LevelModel = LevelModel
 
 
@@ -310,29 +337,11 @@ def oor_function(
     (largest over the tracks; levels capped at :data:`MAX_LEVEL_DB`). Evaluations at the
     array *grid* itself are computed once and kept. *basis*: :func:`oor_basis` of *start*
     when the caller evaluates several scenarios (computed here otherwise)."""
-    # the predicted profile of each track: p(θ, d) = p₀(θ) + Σ_n (f_n(d) − 1)·c_n(θ) (see
-    # OorBasis): the same numbers as the inverse DFT of the scaled spectrum, 2–4× faster
-    ob = oor_basis(start) if basis is None else basis
-    basis_jm, p0_flat, n_tracks, n = ob.basis, ob.p0, ob.n_tracks, ob.n_kept
+    ob = oor_basis(start) if basis is None else basis  # oor_of_offsets: the formula
     kept: dict[str, np.ndarray] = {}
 
-    # points evaluated in blocks of at most _OOR_BLOCK_VALUES predicted samples: the
-    # (P, T·N) predicted profiles never exist whole (101 trajectory points × 4 096 angles
-    # were 3.3 MB per track, the largest allocation of an upload)
-    block = max(1, _OOR_BLOCK_VALUES // max(1, basis_jm.shape[1]))
-
     def f(d):
-        # levels capped at MAX_LEVEL_DB (no overflow for absurd extrapolations)
-        off = np.minimum(lm.offsets(d, which), MAX_LEVEL_DB - lm.level0)
-        fac = 10.0 ** (off / 20.0) - 1.0  # (P, J)
-        out = np.empty(fac.shape[0])
-        for i in range(0, fac.shape[0], block):
-            fb = fac[i : i + block]
-            p = _unthreaded_matmul(fb, basis_jm)
-            p += p0_flat
-            p = p.reshape(fb.shape[0], n_tracks, n)
-            out[i : i + block] = (p.max(axis=-1) - p.min(axis=-1)).max(axis=-1) / 1e3
-        return out
+        return oor_of_offsets(ob, lm.level0, lm.offsets(d, which))
 
     def on_grid(d):  # the trajectory grid is evaluated once per scenario
         if grid is not None and d is grid:

@@ -114,7 +114,7 @@ def test_demo_fleet_crossings_match_the_bisection_within_one_metre(monkeypatch):
         growth = 0.4 + 0.05 * np.arange(1, 41)  # dB per 1 000 km, rising with the order
         fast = fc.forecast_profile(start, growth, **kw)
         with monkeypatch.context() as m:
-            m.setattr(forecast_module, "first_crossing", _bisect_or_none)
+            m.setattr(forecast_module, "first_crossings", _bisect_each)
             ref = fc.forecast_profile(start, growth, **kw)
         for a, b in zip(fast.thresholds, ref.thresholds, strict=True):
             for u, v in [(a.distance_km, b.distance_km), *zip(a.band_km, b.band_km, strict=True)]:
@@ -125,9 +125,33 @@ def test_demo_fleet_crossings_match_the_bisection_within_one_metre(monkeypatch):
     assert n_cmp >= 6 * 3  # the crossings exist (within the horizon)
 
 
+def _bisect_each(searches, grid, evaluate=None):
+    return [_bisect_or_none(fun, limit, grid) for fun, limit in searches]
+
+
 def _bisect_or_none(fun, limit, grid):
     v = fun(grid)
     hit = np.nonzero(v >= limit)[0]
     if hit.size == 0:
         return None
     return 0.0 if hit[0] == 0 else _bisect(fun, limit, grid)
+
+
+def test_lockstep_searches_are_the_searches_one_by_one():
+    """first_crossings runs the searches' steps together: the same crossings as
+    first_crossing search by search (every case above, one that never crosses, one crossed
+    at 0), and each round asks every unfinished search's points in one call."""
+    searches = [(f, limit) for f, limit, _ in CASES]
+    searches += [(lambda d: 0 * d, 1.0), (lambda d: 0 * d + 2.0, 1.0)]
+    rounds = []
+
+    def evaluate(reqs):
+        rounds.append([i for i, _ in reqs])
+        return [searches[i][0](np.asarray(d, dtype=float)) for i, d in reqs]
+
+    got = limits.first_crossings(searches, GRID, evaluate)
+    assert got == [limits.first_crossing(f, limit, GRID) for f, limit in searches]
+    assert got[-2:] == [None, 0.0]
+    assert rounds[0] == list(range(len(searches)))  # every grid in the first round
+    assert len(rounds) < sum(len(r) for r in rounds) / 2  # probes shared rounds
+    assert limits.first_crossings(searches, GRID) == got  # the default: each fun on its own

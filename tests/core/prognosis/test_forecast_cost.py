@@ -15,6 +15,7 @@ import pytest
 
 from wheelpoly_core import prognosis as fc
 from wheelpoly_core.prognosis import forecast as fmod
+from wheelpoly_core.prognosis import limits as lim
 from wheelpoly_core.prognosis import model_choice as mc
 from wheelpoly_core.prognosis import shapes as shp
 from wheelpoly_core.prognosis import synthetic as syn
@@ -140,10 +141,17 @@ def _old_oor_basis(start):
     return tr.OorBasis(p0.reshape(-1), basis.reshape(n_max, -1), x0.shape[0], p0.shape[-1])
 
 
+def _old_first_crossings(searches, grid, evaluate=None):
+    """The crossing searches before the lockstep: one after the other, each probe its own
+    call of its function (the level model and the OOR product once per probe)."""
+    return [lim.first_crossing(fun, limit, grid) for fun, limit in searches]
+
+
 def _old(monkeypatch, *, basis: bool = False):
     """The exact cuts undone (and, with *basis*, the OOR basis by cosines again)."""
     monkeypatch.setattr(mc, "shape_deltas", _old_shape_deltas)
     monkeypatch.setattr(fmod, "_GridOffsets", _OldGridOffsets)
+    monkeypatch.setattr(fmod, "first_crossings", _old_first_crossings)
     if basis:
         monkeypatch.setattr(fmod, "oor_basis", _old_oor_basis)
 
