@@ -123,13 +123,10 @@ def stored_job_cost_s(session: Session, job: ForecastJob) -> float | None:
     return estimate_cost_s(session, body, int(job.n_wheels or 0))[0]
 
 
-def _check_limits(session: Session, body: ForecastIn, n: int, key_id, settings) -> float:
-    """422 when the job's estimated cost exceeds ``max_job_cost_s``; 429 (Retry-After) when
-    the caller already has ``max_active_jobs_per_key`` jobs queued or running. The cost."""
+def _check_cost(session: Session, body: ForecastIn, n: int, settings) -> float:
+    """422 when the job's estimated cost exceeds ``max_job_cost_s``. The cost."""
     cost, how = estimate_cost_s(session, body, n)
-    if settings is None:
-        return cost
-    if cost > settings.max_job_cost_s:
+    if settings is not None and cost > settings.max_job_cost_s:
         field = "iterations" if body.mode == "full" else "wheels"
         raise _invalid(
             field,
@@ -137,6 +134,16 @@ def _check_limits(session: Session, body: ForecastIn, n: int, key_id, settings) 
             f"{settings.max_job_cost_s:,.0f} s (WHEELPOLY_MAX_JOB_COST_S): fewer cars, "
             "iterations or revolutions, or split it",
         )
+    return cost
+
+
+def _check_active(session: Session, key_id: int | None, settings) -> None:
+    """429 (Retry-After) when the caller already has ``max_active_jobs_per_key`` jobs queued
+    or running. Called inside the write transaction that inserts the job, after
+    :func:`app.db.repositories.lock_job_creation`, so concurrent requests of one caller
+    count one after the other."""
+    if settings is None:
+        return
     active = repo.count_active_jobs(session, key_id)
     if active >= settings.max_active_jobs_per_key:
         retry = max(1, round(settings.forecast_lease_s))
@@ -149,7 +156,6 @@ def _check_limits(session: Session, body: ForecastIn, n: int, key_id, settings) 
             errors=[field_error("body", "too many active jobs for this API key")],
             headers={"Retry-After": str(retry)},
         )
-    return cost
 
 
 def _validate(session: Session, body: ForecastIn, settings: Settings | None = None) -> int:
@@ -213,7 +219,7 @@ def create_job(
         if job is not None:
             return _same_request(job, request), False
     n = _validate(session, body, settings)
-    cost_s = _check_limits(session, body, n, key_id, settings)
+    cost_s = _check_cost(session, body, n, settings)
     job = ForecastJob(
         status="queued",
         request=request,
@@ -228,16 +234,28 @@ def create_job(
         },
     )
     session.rollback()
+    existing = None
     try:
+        # the caller's jobs are counted and the new one inserted in one transaction that
+        # concurrent requests of the same caller enter one at a time (a burst of POSTs each
+        # counted fewer than the limit and all got in)
         with writing(session):
-            session.add(job)
-            session.commit()
+            repo.lock_job_creation(session, key_id)
+            if scoped:  # a request with this key that won the race while we validated
+                found = repo.job_by_idempotency_key(session, scoped)
+                existing = None if found is None else found.id
+            if existing is None:
+                _check_active(session, key_id, settings)
+                session.add(job)
+                session.commit()
     except IntegrityError:  # a concurrent request with the same key won
         session.rollback()
-        job = repo.job_by_idempotency_key(session, scoped)
-        if job is None:
+        found = repo.job_by_idempotency_key(session, scoped)
+        if found is None:
             raise
-        return _same_request(job, request), False
+        existing = found.id
+    if existing is not None:
+        return _same_request(session.get(ForecastJob, existing), request), False
     return job, True
 
 

@@ -438,3 +438,41 @@ def test_a_caller_with_too_many_active_jobs_gets_429_others_keep_going(
 def _first_job_id(app) -> int:
     with app.state.sessionmaker() as s:
         return s.scalar(select(func.min(ForecastJob.id)))
+
+
+def test_concurrent_posts_by_one_key_stop_at_the_active_job_limit(
+    app, server, keys, fleet, monkeypatch
+):
+    """A burst of simultaneous POSTs by one API key (each on its own connection, released by
+    a barrier): exactly ``max_active_jobs_per_key`` (4) get 202, every other one 429 with
+    Retry-After, and 4 jobs are stored (the count and the insert were separate transactions,
+    so concurrent requests each counted fewer than 4 and all got in)."""
+    import threading
+    from concurrent.futures import ThreadPoolExecutor
+
+    import httpx
+
+    monkeypatch.setattr(app.state.runner, "submit", lambda job_id: None)  # they stay queued
+    n = 12
+    barrier = threading.Barrier(n)
+    one = {"wheels": [fleet[0]], "speed_kmh": 300}
+
+    def post(i: int):
+        with httpx.Client(base_url=server, timeout=60) as c:
+            c.get("/healthz")  # the connection is open before the barrier
+            barrier.wait()
+            return c.post(JOBS, json=one | {"speed_kmh": 200 + i},
+                          headers={"X-API-Key": keys["planner"]})  # fmt: skip
+
+    for burst, accepted in enumerate((4, 0)):  # the second burst finds 4 active: none gets in
+        barrier.reset()
+        with ThreadPoolExecutor(n) as pool:
+            got = list(pool.map(post, range(n)))
+        codes = sorted(r.status_code for r in got)
+        assert codes == [202] * accepted + [429] * (n - accepted), (burst, codes)
+        for r in got:
+            if r.status_code == 429:
+                assert r.headers["retry-after"] == "30"
+                assert r.headers["content-type"].startswith("application/problem+json")
+        with app.state.sessionmaker() as s:
+            assert s.scalar(select(func.count()).select_from(ForecastJob)) == 4

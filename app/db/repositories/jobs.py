@@ -26,6 +26,7 @@ __all__ = [
     "job_by_idempotency_key",
     "job_results",
     "job_step",
+    "lock_job_creation",
     "mark_runner",
     "queued_job_ids",
     "stale_jobs",
@@ -160,6 +161,28 @@ def count_active_jobs(session: Session, key_id: int | None) -> int:
             select(func.count()).where(who, ForecastJob.status.in_(("queued", "running")))
         )
         or 0
+    )
+
+
+#: First key of the PostgreSQL advisory locks that serialise one caller's job creations
+#: (the second is the API key's id, 0 without a key): "wp" and 16 in ASCII.
+JOB_CREATION_LOCK = 0x77701600
+
+
+def lock_job_creation(session: Session, key_id: int | None) -> None:
+    """Make the rest of *session*'s write transaction the only job creation of caller
+    *key_id* at a time, so its count of active jobs and its insert are not interleaved with
+    another request's: a transaction-scoped advisory lock per API key on PostgreSQL (other
+    callers are not held back; released at commit or rollback). On SQLite the transaction is
+    ``BEGIN IMMEDIATE`` (:func:`app.db.session.writing`), one writer at a time across
+    processes, which serialises it already."""
+    from sqlalchemy import text
+
+    if session.get_bind().dialect.name != "postgresql":
+        return
+    session.execute(
+        text("SELECT pg_advisory_xact_lock(:ns, :key)"),
+        {"ns": JOB_CREATION_LOCK, "key": int(key_id or 0)},
     )
 
 
