@@ -317,6 +317,8 @@ def forecast_profile(
                 searches.append((funs[kind][w], limit))
                 keys.append((kind, w))
 
+    level0_band = lm.level0[band_idx]
+
     def evaluate(reqs):
         """The values of the searches' points: the grid's from each function (kept), the
         probes of every search in one pass."""
@@ -331,18 +333,21 @@ def forecast_profile(
             return out
         ds = [reqs[k][1] for k in probes]
         d_all = np.concatenate(ds) if len(ds) > 1 else ds[0]
-        needed = {keys[reqs[k][0]][1] for k in probes}
-        off = {w: lm_grid.offsets(d_all, w) for w in sc if w in needed}
+        needed = {keys[reqs[k][0]] for k in probes}
+        off = lm_grid.offsets_all(d_all, [w for w in sc if any(x[1] == w for x in needed)])
+        # the band maximum of every probe of a scenario at once (row by row the same)
+        bmax = {w: (level0_band + off[w][:, band_idx]).max(axis=1)
+                for w in sc if ("level", w) in needed}  # fmt: skip
         oor_rows = []
         at = 0
         for k, d in zip(probes, ds, strict=True):
             kind, w = keys[reqs[k][0]]
-            o = off[w][at : at + d.size]
+            rows = slice(at, at + d.size)
             at += d.size
             if kind == "level":
-                out[k] = (lm.level0[band_idx] + o[:, band_idx]).max(axis=1)
+                out[k] = bmax[w][rows]
             else:
-                oor_rows.append((k, o))
+                oor_rows.append((k, off[w][rows]))
         if oor_rows:
             stacked = np.concatenate([o for _, o in oor_rows])
             if not basis:
@@ -438,6 +443,13 @@ class _GridOffsets:
     def __init__(self, lm, grid: np.ndarray):
         self.lm, self.grid, self.level0 = lm, grid, lm.level0
         self._kept: dict[str, np.ndarray] = {}
+
+    def offsets_all(self, d_km, whiches) -> dict[str, np.ndarray]:
+        """The level model's offsets of several scenarios at distances off the grid."""
+        f = getattr(self.lm, "offsets_all", None)
+        if f is None:
+            return {w: self.lm.offsets(d_km, w) for w in whiches}
+        return f(d_km, whiches)
 
     def offsets(self, d_km, which: str) -> np.ndarray:
         if d_km is not self.grid:

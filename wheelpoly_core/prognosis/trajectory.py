@@ -38,6 +38,8 @@ __all__ = [
 #: Highest level a predicted order may reach [dB re 1 µm] (200 dB = 10 km rms: every limit is
 #: crossed long before; it only keeps absurd extrapolations finite).
 MAX_LEVEL_DB = 200.0
+#: The scenarios of a level model: the central curve and the band's two ends.
+SCENARIOS = ("mid", "low", "high")
 
 
 @dataclass(frozen=True)
@@ -162,6 +164,20 @@ class LevelModel:
             return mid + np.sqrt((self.up * d) ** 2 + self.noise**2)
         return mid - np.sqrt((self.down * d) ** 2 + self.noise**2)
 
+    def offsets_all(self, d_km: np.ndarray, whiches=SCENARIOS) -> dict[str, np.ndarray]:
+        """{which: :meth:`offsets` (d, which)} of the scenarios *whiches*, the central curve
+        computed once (the same values, each a fresh array)."""
+        d = np.asarray(d_km, dtype=float)[:, None] / 1e3
+        mid = self.rate * d
+        out = {}
+        if "high" in whiches:
+            out["high"] = mid + np.sqrt((self.up * d) ** 2 + self.noise**2)
+        if "low" in whiches:
+            out["low"] = mid - np.sqrt((self.down * d) ** 2 + self.noise**2)
+        if "mid" in whiches:
+            out["mid"] = mid
+        return out
+
 
 @dataclass(frozen=True)
 class MixtureLevelModel:
@@ -219,6 +235,30 @@ class MixtureLevelModel:
             hw = np.sqrt(mult + spread2 + self.base.noise[b] ** 2)
         out[:, b] = mix + hw if which == "high" else mix - hw
         return out
+
+    def offsets_all(self, d_km: np.ndarray, whiches=SCENARIOS) -> dict[str, np.ndarray]:
+        """{which: :meth:`offsets` (d, which)} of the scenarios *whiches*: the mixture, the
+        base's central curve and the conformal half-width computed once (the same values;
+        a forecast's crossing searches ask every scenario at each round's probes)."""
+        d = np.asarray(d_km, dtype=float)
+        outs = self.base.offsets_all(d, whiches)  # high and low made before mid is written
+        mix, spread2 = self._mix(d)
+        b = self.band_idx
+        conf_hw = None
+        for which, out in outs.items():
+            if which == "mid":
+                out[:, b] = mix
+                continue
+            if self.conformal is not None:
+                if conf_hw is None:
+                    conf_hw = self.conformal.half_width(d)[:, None]
+                hw = conf_hw
+            else:
+                ends = self.base.up if which == "high" else self.base.down
+                mult = np.multiply.outer(d / 1e3, ends[b]) ** 2 * self.physics_weight
+                hw = np.sqrt(mult + spread2 + self.base.noise[b] ** 2)
+            out[:, b] = mix + hw if which == "high" else mix - hw
+        return outs
 
 
 #: Largest m·n·k of one matrix product kept below OpenBLAS's threading threshold (65 536 ×

@@ -337,3 +337,35 @@ def test_start_without_the_flat_search_on_a_wheel_with_a_flat():
     a, b = tr.start_profile(full), tr.start_profile(lean)
     for f in dataclasses.fields(a):
         assert np.array_equal(getattr(a, f.name), getattr(b, f.name)), f.name
+
+
+@pytest.mark.parametrize("conformal", [True, False])
+def test_offsets_of_all_scenarios_equal_each_scenarios_offsets(histories, conformal):
+    """LevelModel / MixtureLevelModel.offsets_all (the crossing searches' probes, every
+    scenario at once) against offsets(d, which) one scenario at a time: bit for bit, with
+    the conformal band and with the model's own (the shapes' spread), and each a fresh array
+    (a caller writing into one changes no other)."""
+    h = histories[0]
+    from wheelpoly_core.prognosis.history import band_amplitudes
+
+    band = (10, 30)
+    b = np.arange(band[0] - 1, band[1])
+    g = np.full(21, 0.05)
+    plan = mc.plan_shapes(h.mileage_km, band_amplitudes(h, band), g, 1.3)
+    rng = np.random.default_rng(5)
+    base = tr.LevelModel(rng.normal(10, 3, 40), rng.normal(0.5, 0.2, 40),
+                         np.abs(rng.normal(0.1, 0.05, 40)), np.abs(rng.normal(0.1, 0.05, 40)),
+                         np.abs(rng.normal(1.0, 0.3, 40)))  # fmt: skip
+    lm, _ = fmod._mixture(base, b, plan, 0.1)
+    if not conformal:
+        lm = dataclasses.replace(lm, conformal=None, _memo={})
+    assert (lm.conformal is not None) == conformal
+    d = np.array([0.0, 1.5, 2_499.9995, 2_500.0005, 71_000.0, 399_999.0])
+    for model in (base, lm):
+        for whiches in (tr.SCENARIOS, ("high",), ("low", "mid")):
+            got = model.offsets_all(d, whiches)
+            assert list(got) == [w for w in ("high", "low", "mid") if w in whiches]
+            for w in whiches:
+                assert np.array_equal(got[w], model.offsets(d, w)), w
+            ids = {id(v) for v in got.values()}
+            assert len(ids) == len(got)
