@@ -41,6 +41,7 @@ __all__ = [
     "correlate",
     "fisher_ci",
     "left_right",
+    "median_of",
     "pair_by_mileage",
     "wheel_key",
 ]
@@ -51,6 +52,22 @@ DEFAULT_TOLERANCE_KM = 2000.0
 """Pairing tolerance on mileage since re-profiling [km]: polygon amplitudes grow by
 ~0.2–0.5 µm per 1 000 km, so 2 000 km changes a profile by ≲ 1 µm."""
 WHEEL_KEYS = ("trainset", "car", "axle", "side")
+
+
+def median_of(values) -> float:
+    """``float(np.median(values))`` of all the values (flattened), the same number (the
+    middle order statistic, or the mean (a + b)/2 of the middle two; NaN when any value is
+    NaN) from one partition, without np.median's generic machinery: the held-out records
+    of a fleet job take ~9 medians of small arrays per wheel (issue 17)."""
+    v = np.asarray(values, dtype=float).ravel()
+    n = v.size
+    if n == 0:
+        return float(np.median(v))  # NaN, with numpy's warning
+    h = n // 2
+    part = np.partition(v, [h - 1, h, n - 1] if n % 2 == 0 else [h, n - 1])
+    if math.isnan(part[-1]):  # NaNs sort last
+        return math.nan
+    return float((part[h - 1] + part[h]) / 2.0) if n % 2 == 0 else float(part[h])
 
 
 @dataclass(frozen=True)

@@ -90,6 +90,7 @@ from wheelpoly_core.errors import InsufficientData, InvalidParameter
 from wheelpoly_core.prognosis.growth import growth_for
 from wheelpoly_core.prognosis.history import WheelHistory, band_amplitudes
 from wheelpoly_core.prognosis.order_error import order_model
+from wheelpoly_core.statistics import median_of
 
 __all__ = [
     "DB_PER_NEPER_AMPLITUDE",
@@ -300,7 +301,7 @@ def _fit_wheel(
         raise InvalidParameter("amplitudes and growth rates must be finite", field="amplitude_um")
     a = np.maximum(a, 1e-6)
     peak = a.max(axis=0)
-    keep = peak >= max(min_signal_um, signal_ratio * float(np.median(a)))
+    keep = peak >= max(min_signal_um, signal_ratio * median_of(a))
     keep &= g != 0.0
     if not keep.any():
         keep = np.zeros(j, dtype=bool)
@@ -330,10 +331,14 @@ def _fit_wheel(
     dd = d[:, None] - (w0 * d[:, None]).sum(axis=0) / sw
     h = w0 / sw + w0 * g**2 * dd**2 / s0
     e2 = e**2 / np.clip(1.0 - h, 1e-3, None) ** 2
+    # the design [1, q] of the kept orders' rows built once, reweighted at each iteration
+    # (_variance_components' numbers: the same products and the same NNLS)
+    e2k, qk = e2[:, keep], q[:, keep]
+    design = np.column_stack([np.ones(e2k.size), qk.ravel()])
+    e2f = e2k.ravel()
     for _ in range(_FGLS_ITERATIONS):
-        var_r, var_a = _variance_components(
-            e2[:, keep], q[:, keep], 1.0 / (var_r + var_a * q[:, keep])
-        )
+        wf = (1.0 / (var_r + var_a * qk)).ravel()
+        var_r, var_a = _nnls_components(design * wf[:, None], e2f * wf)
     var_m = float((g**2 * (w0**2 * dd**2 * (var_r + var_a * q)).sum(axis=0)).sum()) / s0**2
     fit = WheelFit(m, math.sqrt(var_m), math.sqrt(var_a), math.sqrt(var_r), k, j, dof)
     if not order_error:
@@ -373,10 +378,15 @@ def _wls_multiplier(d, lv, g, w):
 def _variance_components(e2, q, w) -> tuple[float, float]:
     """(σ_r², σ_a²) ≥ 0 from e² ≈ σ_r² + σ_a²·q, rows weighted by w (NNLS), with floors
     (0.01 dB)² and (0.01 µm)² so that no weight is infinite."""
+    x = np.column_stack([np.ones(e2.size), q.ravel()]) * w.ravel()[:, None]
+    return _nnls_components(x, e2.ravel() * w.ravel())
+
+
+def _nnls_components(x, y) -> tuple[float, float]:
+    """:func:`_variance_components` of its weighted design *x* and right-hand side *y*."""
     from scipy.optimize import nnls
 
-    x = np.column_stack([np.ones(e2.size), q.ravel()]) * w.ravel()[:, None]
-    coef, _ = nnls(x, e2.ravel() * w.ravel())
+    coef, _ = nnls(x, y)
     return max(float(coef[0]), 1e-4), max(float(coef[1]), 1e-4)
 
 

@@ -64,6 +64,7 @@ import numpy as np
 
 from wheelpoly_core.prognosis.conformal import scale
 from wheelpoly_core.prognosis.shapes import FITTED_SHAPES, fit_order_shapes, min_points
+from wheelpoly_core.statistics import median_of
 
 __all__ = [
     "MAX_FLEET_RECORDS",
@@ -210,7 +211,7 @@ def signal_orders(amplitude_um: np.ndarray) -> np.ndarray:
     ≥ max(1 µm, 3 × the median of all amplitudes) (0-peak, (K, J))."""
     a = np.asarray(amplitude_um, dtype=float)
     peak = a.max(axis=0)
-    return peak >= max(_MIN_SIGNAL_UM, _SIGNAL_RATIO * float(np.median(a)))
+    return peak >= max(_MIN_SIGNAL_UM, _SIGNAL_RATIO * median_of(a))
 
 
 def _levels(amplitude_um: np.ndarray) -> np.ndarray:

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from wheelpoly_core import prognosis as fc
+from wheelpoly_core.prognosis import calibration as cb
 from wheelpoly_core.prognosis import forecast as fmod
 from wheelpoly_core.prognosis import limits as lim
 from wheelpoly_core.prognosis import model_choice as mc
@@ -147,11 +148,108 @@ def _old_first_crossings(searches, grid, evaluate=None):
     return [lim.first_crossing(fun, limit, grid) for fun, limit in searches]
 
 
+def _old_fit_wheel(
+    mileage_km: np.ndarray,
+    amplitude_um: np.ndarray,
+    g: np.ndarray,
+    min_profiles: int,
+    min_signal_um: float,
+    signal_ratio: float,
+    order_error: bool = False,
+):
+    """calibration._fit_wheel before the cuts (np.median; the FGLS design rebuilt at each
+    iteration), kept as the reference."""
+    d = mileage_km / 1e3
+    a = amplitude_um
+    if a.ndim != 2 or a.shape[0] != d.shape[0] or a.shape[1] != g.shape[0]:
+        raise cb.InvalidParameter(
+            f"amplitude_um has shape {a.shape}; expected ({d.shape[0]}, {g.shape[0]})",
+            field="amplitude_um",
+        )
+    k, j = a.shape
+    if k < min_profiles:
+        raise cb.InsufficientData(
+            f"{k} profile(s) since re-profiling; an own fit needs at least {min_profiles}",
+            field="profiles",
+        )
+    if not (np.all(np.isfinite(d)) and np.all(np.diff(d) > 0)):
+        raise cb.InvalidParameter("mileages must be finite and increasing", field="mileage_km")
+    if not (np.all(np.isfinite(a)) and np.all(a >= 0) and np.all(np.isfinite(g))):
+        raise cb.InvalidParameter("amplitudes and growth rates must be finite",
+                                  field="amplitude_um")  # fmt: skip
+    a = np.maximum(a, 1e-6)
+    peak = a.max(axis=0)
+    keep = peak >= max(min_signal_um, signal_ratio * float(np.median(a)))
+    keep &= g != 0.0
+    if not keep.any():
+        keep = np.zeros(j, dtype=bool)
+        keep[int(np.argmax(np.where(g != 0.0, peak, -1.0)))] = True
+    lv = cb.DB_PER_NEPER_AMPLITUDE * np.log(a / math.sqrt(2.0))
+    q = (cb.DB_PER_NEPER_AMPLITUDE / a) ** 2  # (8.686/a)²: level variance per µm² of σ_a²
+    dof = k * j - j - 1
+    if dof < 1:
+        raise cb.InsufficientData("too few profiles for the number of orders", field="profiles")
+    # m̂ with the additive-noise weights (a/8.686)²: the large, recent amplitudes of a growing
+    # order lead, where the exponential law holds best (the background floor bends the early
+    # levels); its variance by the sandwich formula with the two estimated components
+    w0 = 1.0 / q
+    m, s0, e = cb._wls_multiplier(d, lv, g, w0)
+    for _ in range(2):
+        # weights from the fitted amplitudes, not the measured ones: a measured amplitude's
+        # own noise would otherwise raise its weight with it (and bias m̂)
+        # (the smaller of fitted and measured: an order the growth source gets wrong must not
+        # gain weight from its own misfit)
+        fitted = np.minimum(lv - e, lv)
+        dbn = cb.DB_PER_NEPER_AMPLITUDE
+        w0 = (np.sqrt(2.0) * np.exp(fitted / dbn) / dbn) ** 2
+        m, s0, e = cb._wls_multiplier(d, lv, g, w0)
+    var_r, var_a = 0.0, 1.0
+    # leverage h of each point (per-order intercept + the common m): residuals of high-leverage
+    # points understate their errors, e²/(1 − h)² restores them (jackknife-like, "HC3")
+    sw = w0.sum(axis=0)
+    dd = d[:, None] - (w0 * d[:, None]).sum(axis=0) / sw
+    h = w0 / sw + w0 * g**2 * dd**2 / s0
+    e2 = e**2 / np.clip(1.0 - h, 1e-3, None) ** 2
+    for _ in range(cb._FGLS_ITERATIONS):
+        var_r, var_a = cb._variance_components(
+            e2[:, keep], q[:, keep], 1.0 / (var_r + var_a * q[:, keep])
+        )
+    var_m = float((g**2 * (w0**2 * dd**2 * (var_r + var_a * q)).sum(axis=0)).sum()) / s0**2
+    fit = cb.WheelFit(m, math.sqrt(var_m), math.sqrt(var_a), math.sqrt(var_r), k, j, dof)
+    if not order_error:
+        return fit
+    # the per-order model error (order_error): with τ_o² > 0 the random-effects m; with
+    # τ_o² = 0 the one-multiplier fit as it is
+    om = cb.order_model(d, lv, a, g, math.sqrt(var_r), math.sqrt(var_a))
+    m_cal, se = (om.multiplier, om.stderr) if om.tau2 > 0 else (m, math.sqrt(var_m))
+    return cb.WheelFit(
+        multiplier=m_cal,
+        stderr=se,
+        noise_um=math.sqrt(var_a),
+        noise_db=math.sqrt(var_r),
+        n_profiles=k,
+        n_orders=j,
+        dof=dof,
+        order_tau=math.sqrt(om.tau2),
+        order_slope=tuple(float(x) for x in om.slope),
+        order_var=tuple(float(x) for x in om.var),
+        common_multiplier=m,
+    )
+
+
+def _old_signal_orders(amplitude_um):
+    a = np.asarray(amplitude_um, dtype=float)
+    return a.max(axis=0) >= max(mc._MIN_SIGNAL_UM, mc._SIGNAL_RATIO * float(np.median(a)))
+
+
 def _old(monkeypatch, *, basis: bool = False):
     """The exact cuts undone (and, with *basis*, the OOR basis by cosines again)."""
     monkeypatch.setattr(mc, "shape_deltas", _old_shape_deltas)
     monkeypatch.setattr(fmod, "_GridOffsets", _OldGridOffsets)
     monkeypatch.setattr(fmod, "first_crossings", _old_first_crossings)
+    monkeypatch.setattr(cb, "_fit_wheel", _old_fit_wheel)
+    monkeypatch.setattr(mc, "signal_orders", _old_signal_orders)
+    cb._FIT_CACHE.clear()  # the fits of the new formulation are not served to the old
     if basis:
         monkeypatch.setattr(fmod, "oor_basis", _old_oor_basis)
 
@@ -369,3 +467,40 @@ def test_offsets_of_all_scenarios_equal_each_scenarios_offsets(histories, confor
                 assert np.array_equal(got[w], model.offsets(d, w)), w
             ids = {id(v) for v in got.values()}
             assert len(ids) == len(got)
+
+
+def test_median_of_is_np_median():
+    from wheelpoly_core.statistics import median_of
+
+    rng = np.random.default_rng(3)
+    cases = [rng.normal(size=n) for n in (1, 2, 3, 4, 7, 8, 21, 147)]
+    cases += [rng.normal(size=(6, 21)), np.array([3, 1, 2]), np.array([-0.0, 0.0]),
+              np.array([1.0, np.nan, 2.0]), np.array([np.inf, 1.0, -np.inf, 2.0]),
+              np.full(10, 2.5), np.abs(rng.normal(size=(4, 21))) * 1e-6]  # fmt: skip
+    for a in cases:
+        want, got = float(np.median(a)), median_of(a)
+        assert (got == want) or (math.isnan(got) and math.isnan(want)), a
+
+
+def test_wheel_fits_equal_the_formulation_before(histories):
+    """calibration._fit_wheel (the FGLS design built once, the median by one partition)
+    against the reference above, field for field, on every prefix of every synthetic
+    history (the fits a wheel's held-out records make), with the per-order model error too."""
+    from wheelpoly_core.prognosis.history import band_amplitudes
+
+    g = np.linspace(0.02, 0.3, 21)
+    n = 0
+    for h in histories:
+        d, a = np.asarray(h.mileage_km, dtype=float), band_amplitudes(h, (10, 30))
+        for t in range(cb.MIN_PROFILES, d.size + 1):
+            for oe in (False, True):
+                args = (d[:t], np.asarray(a[:t], dtype=float), g, cb.MIN_PROFILES, 1.0, 3.0, oe)
+                try:
+                    want = _old_fit_wheel(*args)
+                except Exception as exc:
+                    with pytest.raises(type(exc)):
+                        cb._fit_wheel(*args)
+                    continue
+                assert cb._fit_wheel(*args) == want
+                n += 1
+    assert n >= 40
