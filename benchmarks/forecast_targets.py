@@ -103,6 +103,18 @@ def _folder(tmp: Path, per_family: int, seed: int, past_alarm: bool):
     return hs, out / "truth.json"
 
 
+def _full_horizon(run) -> str:
+    """The recommendation's null answers of a backtest *run* judged against its whole horizon
+    H rather than the distance each states (``no_alarm_within_km``): how many are right by H,
+    and the median distance stated."""
+    null = [w for w in run.wheels if w.answers["wheelpoly_recommended"].distance_km is None]
+    right = sum(w.truth.distance_km is None or w.truth.distance_km > run.horizon_km
+                for w in null)  # fmt: skip
+    reach = [w.answers["wheelpoly_recommended"].horizon_km for w in null]
+    said = f", each stated to {_km(float(np.median(reach)))} km (median)" if reach else ""
+    return f"{right} of {len(null)}{said}"
+
+
 def _timed(fn, repeats):
     best_w, best_c, out = np.inf, np.inf, None
     for _ in range(repeats):
@@ -330,11 +342,15 @@ def main() -> None:
                                    "product makes; for reference)")):  # fmt: skip
         x3, xa = k3.forecasters[key], al.forecasters[key]
         b3, ba = x3.beyond_correct_share, xa.beyond_correct_share
+        suffix = {"service_recommended": "_service", "auto_recommended": "_auto",
+                  "auto_service_recommended": "_auto_service"}.get(key, "")  # fmt: skip
+        full = "; ".join(_full_horizon(runs[lbl_ + suffix]) for lbl_ in ("k3", "all"))
         print(
             f"- 'not within the horizon' right in ≥ 90 % of such answers ({lbl}): "
             f"{x3.n_beyond} of {x3.n_beyond + x3.n_missed} (k = 3), {xa.n_beyond} of "
             f"{xa.n_beyond + xa.n_missed} (all) — "
             f"{ok(all(v is None or v >= 0.9 for v in (b3, ba)))}"
+            + ("" if key == "wheelpoly" else f" [judged against the whole horizon instead: {full}]")
         )
     for shape in (*ONE_SHAPE, "auto"):  # the same targets for a candidate alone
         c3, ca = k3.forecasters[f"{shape}_central"], al.forecasters[f"{shape}_central"]

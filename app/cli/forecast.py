@@ -354,7 +354,11 @@ def _print_forecast(doc: dict) -> None:
             how = " (too few held-out errors to calibrate)"
         print(f"growth shapes ({sh['source']}): {w}; band: {band['source']}{how}")
     rec = doc["recommended_reprofiling_km"]
-    if rec is None:
+    reach = doc.get("no_alarm_within_km")
+    if rec is None and reach is not None and reach < doc["horizon_km"]:
+        print(f"recommended re-profiling: none within {reach:,.0f} km, as far as the band is "
+              f"verified (horizon {doc['horizon_km']:,.0f} km)")  # fmt: skip
+    elif rec is None:
         print(f"recommended re-profiling: beyond the horizon ({doc['horizon_km']:,.0f} km)")
     else:
         lo, hi = doc["recommended_reprofiling_band_km"]

@@ -327,6 +327,9 @@ class WheelForecast(Base):
     band_high_km: Mapped[float | None] = mapped_column(Float)
     dominant_order: Mapped[int | None] = mapped_column(Integer)
     start_mileage_km: Mapped[float | None] = mapped_column(Float)
+    # how far a null recommendation's "no alarm" reaches [km from the start] when that is short
+    # of the horizon (the band verified less far; null otherwise; migration 0008)
+    no_alarm_within_km: Mapped[float | None] = mapped_column(Float)
 
 
 class ForecastRefresh(Base):

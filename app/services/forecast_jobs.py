@@ -424,6 +424,7 @@ def plan_page(
             "limiting_threshold": r.limiting_threshold,
             "calibration_source": r.calibration_source, "dominant_order": r.dominant_order,
             "start_mileage_km": r.start_mileage_km,
+            "no_alarm_within_km": r.no_alarm_within_km if has else None,
             "updated_at": _iso(r.updated_at) if has else None,
             "depot": r.depot, "trainset_type": r.type_code,
             "car_type": car_type_of(r.type_code, r.car),

@@ -755,7 +755,17 @@ def summary(doc: dict[str, Any]) -> dict[str, Any]:
         "band_high_km": rb[1] if len(rb) > 1 else None,
         "dominant_order": doc.get("dominant_order"),
         "start_mileage_km": doc.get("start_mileage_km"),
+        "no_alarm_within_km": _short_reach(doc),
     }
+
+
+def _short_reach(doc: dict[str, Any]) -> float | None:
+    """``no_alarm_within_km`` when it falls short of the forecast's horizon (a band verified
+    less far: the plan and the health reason say so), else None (the column's meaning)."""
+    reach, h = doc.get("no_alarm_within_km"), doc.get("horizon_km")
+    if reach is None or h is None or reach >= float(h) - 0.5:
+        return None
+    return float(reach)
 
 
 _UNREAD = object()

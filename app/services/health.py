@@ -186,6 +186,15 @@ def _forecast_reason(state, s: Settings) -> dict[str, Any]:
             f"{limit} may be reached from {lo:.0f} km (the band's early end, where the "
             "re-profiling is recommended)"
         )
+    elif km is None and getattr(state, "fc_no_alarm_within_km", None) is not None:
+        # "no alarm" only as far as the band is verified (issue 15; prognosis.recommendation)
+        reach = state.fc_no_alarm_within_km
+        start = getattr(state, "fc_start_mileage_km", None)
+        by = "" if start is None else f" (by {start + reach:.0f} km since re-profiling)"
+        message = (
+            f"{what}: no alarm limit reached within {reach:.0f} km, as far as the forecast "
+            f"band is checked against held-out forecasts; measure again by then{by}"
+        )
     elif km is None:
         message = f"{what}: no alarm limit reached within the horizon"
     elif km <= 0.5:

@@ -135,3 +135,29 @@ def test_forecast_reason_says_an_open_band_in_words():
         "order-level alarm limit may be reached from 150000 km (the band's early end, where "
         "the re-profiling is recommended)"
     )
+
+
+def test_forecast_reason_says_how_far_no_alarm_reaches():
+    """Issue 15: a null recommendation whose band is verified only 37 000 km says "no alarm
+    within 37000 km … measure again" (and the mileage since re-profiling), not "within the
+    horizon"; the stored column is set only when the reach falls short of the horizon."""
+    from app.core.config import Settings
+    from app.services.forecasts import summary
+    from app.services.health import _forecast_reason
+
+    s = Settings()
+    st = _state(None, None, "fleet")
+    st.fc_no_alarm_within_km, st.fc_start_mileage_km = 37_000.0, 41_000.0
+    r = _forecast_reason(st, s)
+    assert r["message"] == (
+        "screening forecast, calibrated on the fleet (too few measurements of this wheel): no "
+        "alarm limit reached within 37000 km, as far as the forecast band is checked against "
+        "held-out forecasts; measure again by then (by 78000 km since re-profiling)"
+    )
+    assert r["status"] == "ok"
+    st.fc_no_alarm_within_km = None  # verified to the horizon (or stored before 0008)
+    assert _forecast_reason(st, s)["message"].endswith("no alarm limit reached within the horizon")
+    doc = {"no_alarm_within_km": 37_000.0, "horizon_km": 200_000.0}
+    assert summary(doc)["no_alarm_within_km"] == 37_000.0
+    assert summary({**doc, "no_alarm_within_km": 200_000.0})["no_alarm_within_km"] is None
+    assert summary({"horizon_km": 200_000.0})["no_alarm_within_km"] is None

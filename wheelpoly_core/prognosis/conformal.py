@@ -19,7 +19,12 @@ the ⌈(n+1)(1 − 2r)⌉-th smallest of the n_b scores of horizon bucket b ∋ 
 20 000–50 000, 50 000–100 000 km and beyond), the finite-sample conformal quantile [1].  A
 bucket with fewer than :data:`MIN_BUCKET_SCORES` scores uses the quantile of all scores; the
 half-width is made non-decreasing over the buckets, and beyond the longest horizon held out it
-is extrapolated by the same (1 + d/H₀) — an assumption, not a measurement.  With fewer scores
+is extrapolated by the same (1 + d/H₀) — an assumption, not a measurement.  The band's
+**verified distance** D_v is where that assumption begins: the distance out to which at least
+:data:`MIN_BUCKET_SCORES` held-out forecasts were scored (the 20th longest held-out horizon;
+the shortest of them with fewer), so that a statement resting on the band beyond D_v — "no
+alarm within the horizon" above all — is an extrapolation, and the forecast says so
+(:mod:`~wheelpoly_core.prognosis.recommendation`).  With fewer scores
 than the quantile needs (n < (1 − 2r)/(2r), 9 for a 90 % band) there is no conformal band and
 the forecast keeps its model band (and says so); fewer than :data:`MIN_SCORES` (10) never make
 one, so that the band's source does not change with the risk level.
@@ -49,6 +54,7 @@ __all__ = [
     "conformal_band",
     "conformal_quantile",
     "scale",
+    "verified_distance_km",
 ]
 
 #: H₀ of the score's horizon scaling [km].
@@ -84,6 +90,7 @@ class ConformalBand:
     quantile: tuple[float, ...]  # per bucket, non-decreasing
     n_scores: tuple[int, ...]  # per bucket
     source: str  # "wheel", "wheel+fleet" or "fleet"
+    verified_km: float | None = None  # D_v [km] (module docstring)
 
     def half_width(self, d_km) -> np.ndarray:
         """w(d) [dB] at distances d [km] from the forecast start."""
@@ -98,6 +105,7 @@ class ConformalBand:
             "score_quantile": list(self.quantile),
             "n_scores": list(self.n_scores),
             "source": self.source,
+            "verified_km": self.verified_km,
             "score": "|e| / (1 + h / 10000 km), e = measured - predicted band maximum [dB]",
         }
 
@@ -121,4 +129,14 @@ def conformal_band(horizon_km, error_db, coverage: float, *, source: str = "whee
         qs.append(pooled if q is None else q)
         ns.append(int(sb.size))
     qs = np.maximum.accumulate(np.asarray(qs))
-    return ConformalBand(float(coverage), tuple(float(v) for v in qs), tuple(ns), source)
+    return ConformalBand(float(coverage), tuple(float(v) for v in qs), tuple(ns), source,
+                         verified_distance_km(h))  # fmt: skip
+
+
+def verified_distance_km(horizon_km) -> float | None:
+    """D_v [km]: the :data:`MIN_BUCKET_SCORES`-th longest of the held-out horizons
+    *horizon_km* (the shortest when there are fewer; None when there are none)."""
+    h = np.sort(np.asarray(horizon_km, dtype=float))[::-1]
+    if h.size == 0:
+        return None
+    return float(h[min(MIN_BUCKET_SCORES, h.size) - 1])

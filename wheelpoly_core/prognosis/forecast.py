@@ -83,6 +83,7 @@ from wheelpoly_core.prognosis.recommendation import (
     check_risk,
     first_alarm,
     multiplier_band,
+    no_alarm_reach,
     open_late_end,
     ordered_crossings,
     recommendation_text,
@@ -378,6 +379,8 @@ def forecast_profile(
                       (mileage(early), mileage(late)), note)
         )  # fmt: skip
     alarm = first_alarm(thresholds)
+    conf_doc = (shapes_doc or {}).get("band", {}).get("conformal") or {}
+    verified = conf_doc.get("verified_km")
     d_dom = (
         alarm.central
         if alarm.central is not None
@@ -428,8 +431,10 @@ def forecast_profile(
         recommended_reprofiling_central_date=when(alarm.central),
         recommended_reprofiling_band_distance_km=(alarm.early, alarm.late),
         recommended_reprofiling_text=recommendation_text(
-            alarm, risk, float(horizon_km), float(start_mileage_km)
+            alarm, risk, float(horizon_km), float(start_mileage_km), verified
         ),
+        no_alarm_within_km=no_alarm_reach(alarm, float(horizon_km), verified),
+        band_verified_km=verified,
         _levels=lm,
         _band_idx=band_idx,
     )

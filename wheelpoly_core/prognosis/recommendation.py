@@ -34,6 +34,7 @@ __all__ = [
     "check_risk",
     "first_alarm",
     "multiplier_band",
+    "no_alarm_reach",
     "open_late_end",
     "ordered_crossings",
     "recommendation_text",
@@ -116,20 +117,43 @@ def first_alarm(thresholds) -> AlarmBand:
     return AlarmBand(early, central, late, by_e or by_c, by_c, by_l)
 
 
+def no_alarm_reach(alarm: AlarmBand, horizon_km: float, verified_km: float | None
+                   ) -> float | None:  # fmt: skip
+    """d_none [km] (module docstring): how far a null recommendation's "no alarm" reaches;
+    None when the recommendation is not null."""
+    if alarm.early is not None:
+        return None
+    h = float(horizon_km)
+    return h if verified_km is None else min(h, float(verified_km))
+
+
 def open_late_end(horizon_km: float) -> str:
     """The words for a band whose late end lies beyond the horizon."""
     return f"late end open: beyond the horizon of {horizon_km:,.0f} km"
 
 
 def recommendation_text(
-    alarm: AlarmBand, risk: float, horizon_km: float, start_mileage_km: float = 0.0
+    alarm: AlarmBand,
+    risk: float,
+    horizon_km: float,
+    start_mileage_km: float = 0.0,
+    verified_km: float | None = None,
 ) -> str:
-    """The recommendation in words (mileages since the re-profiling [km])."""
+    """The recommendation in words (mileages since the re-profiling [km]); *verified_km* the
+    band's verified distance D_v [km] from the latest profile (None: not limited)."""
     pct = f"{100 * risk:g} %"
 
     def km(d):
         return f"{start_mileage_km + d:,.0f} km"
 
+    reach = no_alarm_reach(alarm, horizon_km, verified_km)
+    if reach is not None and reach < horizon_km:
+        return (
+            f"no alarm within {reach:,.0f} km of the latest profile, even at the {pct} risk "
+            f"level: no re-profiling recommended yet; the band is checked against held-out "
+            f"forecasts only that far (beyond it, up to the horizon of {horizon_km:,.0f} km, "
+            f"it is extrapolated): measure again by {km(reach)}"
+        )
     if alarm.early is None:
         return (
             f"no alarm within the horizon of {horizon_km:,.0f} km, even at the {pct} risk "

@@ -47,6 +47,12 @@ class Forecast:
     recommended_reprofiling_band_distance_km: tuple[float | None, float | None] = (None, None)
     recommended_reprofiling_text: str = ""
     shapes: dict[str, Any] | None = None
+    #: how far a null recommendation's "no alarm" reaches [km from the start]: min(horizon,
+    #: band_verified_km) (recommendation.py); None when the recommendation is not null
+    no_alarm_within_km: float | None = None
+    #: the conformal band's verified distance D_v [km from the start] (conformal.py); None
+    #: for the model band
+    band_verified_km: float | None = None
     _levels: LevelModel | None = field(default=None, repr=False, compare=False)
     _band_idx: np.ndarray | None = field(default=None, repr=False, compare=False)
 
@@ -85,6 +91,8 @@ class Forecast:
                 self.recommended_reprofiling_band_distance_km
             ),
             "recommended_reprofiling_text": self.recommended_reprofiling_text,
+            "no_alarm_within_km": self.no_alarm_within_km,
+            "band_verified_km": self.band_verified_km,
             "band_quantiles": [self.risk, 1.0 - self.risk],
             "shapes": self.shapes,
             "limiting_threshold": self.limiting_threshold,

@@ -42,6 +42,11 @@ Procedure
      horizon): the true D inside it; a truth beyond H is covered when the late end is open;
    - dominant order: the answer's order equals the truth's.
 
+   The product's *recommendation* is scored against the distance it speaks for: a null
+   recommendation says "no alarm within d_none" (``no_alarm_within_km`` ≤ H, the band's
+   verified reach, :mod:`~wheelpoly_core.prognosis.recommendation`), so H is d_none for that
+   answer — right when the truth lies beyond d_none, missed (e = d_none − D) otherwise.
+
 Summaries (:func:`summarise`) per forecaster: median and 90th percentile of |e| [km], median
 signed e, median |e| in %, the share late by more than 20 % of the remaining distance (of the
 wheels whose truth crosses within H, misses included), band coverage, the share of "not within
@@ -120,6 +125,8 @@ class Answer:
     error_pct: float | None
     inside_band: bool | None
     dominant_hit: bool | None
+    #: the distance the answer was judged against [km]: H, or the product's d_none
+    horizon_km: float | None = None
 
 
 @dataclass(frozen=True)
@@ -263,7 +270,7 @@ def score(distance_km: float | None, truth: Truth, horizon_km: float, *,
     if dominant_order is not None and truth.dominant_order is not None:
         hit_dom = int(dominant_order) == int(truth.dominant_order)
     band = None if band_km is None else tuple(band_km)
-    return Answer(p, band, dominant_order, outcome, err, pct, inside, hit_dom)
+    return Answer(p, band, dominant_order, outcome, err, pct, inside, hit_dom, h)
 
 
 def _share(flags) -> float | None:
@@ -310,6 +317,13 @@ def summarise(wheels: Sequence[WheelSkill], names: Sequence[str] | None = None
             n_compared_with_last_two_points=compared,
         )
     return out
+
+
+def _reach(fc, horizon_km: float) -> float:
+    """The distance a forecast's recommendation speaks for [km]: its ``no_alarm_within_km``
+    when the recommendation is null (at most H), else H."""
+    d = getattr(fc, "no_alarm_within_km", None)
+    return float(horizon_km) if d is None else min(float(d), float(horizon_km))
 
 
 def _product(trains, growth, limits, horizon_km, quantiles, shapes=True):
@@ -418,8 +432,10 @@ def backtest_histories(
         answers = {
             PRODUCT: score(th.distance_km, tr, horizon_km, band_km=th.band_km,
                            dominant_order=fc.dominant_order),
-            PRODUCT_RECOMMENDED: score(fc.recommended_reprofiling_distance_km, tr, horizon_km,
-                                       dominant_order=fc.dominant_order),
+            # a null recommendation says "no alarm within d_none" (no_alarm_within_km, the
+            # band's verified reach): judged against the distance it states
+            PRODUCT_RECOMMENDED: score(fc.recommended_reprofiling_distance_km, tr,
+                                       _reach(fc, horizon_km), dominant_order=fc.dominant_order),
         }  # fmt: skip
         persist = int(dom[k - 1])
         for name, f in bl.BASELINES.items():

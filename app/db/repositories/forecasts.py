@@ -173,6 +173,7 @@ def plan_page(
         fc.mode, fc.recommended_mileage_km, fc.recommended_date, fc.recommended_distance_km,
         fc.band_low_km, fc.band_high_km, fc.limiting_threshold, fc.calibration_source,
         fc.dominant_order, fc.start_mileage_km, fc.updated_at, fc.id.label("fc_id"),
+        fc.no_alarm_within_km,
         model_disagrees(fc).label("model_disagrees"),
         Trainset.type_code, Trainset.depot,
     ]  # fmt: skip

@@ -147,6 +147,8 @@ def _state_statement(many: bool = False):
             fc.recommended_mileage_km.label("fc_mileage_km"),
             fc.recommended_date.label("fc_date"),
             fc.recommended_distance_km.label("fc_distance_km"),
+            fc.no_alarm_within_km.label("fc_no_alarm_within_km"),
+            fc.start_mileage_km.label("fc_start_mileage_km"),
             fc.limiting_threshold.label("fc_limiting_threshold"),
             fc.calibration_source.label("fc_calibration_source"),
             model_disagrees(fc).label("fc_model_disagrees"),

@@ -29,7 +29,10 @@
   // Dates against today come from the API (due_in_days, due_text, last_measured_days_ago:
   // the service's UTC day), so every browser shows the same words.
   function dueText(p) {
-    if (!p || (p.recommended_mileage_km == null && !p.recommended_date)) return p && p.mode ? "none within horizon" : "no forecast";
+    if (!p || (p.recommended_mileage_km == null && !p.recommended_date)) {
+      if (p && p.mode && p.no_alarm_within_km != null) return "none within " + km(p.no_alarm_within_km) + " (measure again by then)";
+      return p && p.mode ? "none within horizon" : "no forecast";
+    }
     var when = p.recommended_date ? " · " + p.recommended_date : "";
     if (p.due_text) when += " (" + p.due_text + ")";
     return km(p.recommended_mileage_km) + when;

@@ -97,6 +97,60 @@ def test_no_alarm_at_any_risk_is_null_everywhere_with_words():
     assert f.recommended_reprofiling_text.startswith("no alarm within the horizon")
 
 
+def test_no_alarm_reaches_only_as_far_as_the_band_is_verified():
+    """d_none = min(H, D_v) for a null recommendation (H with the model band, None when the
+    recommendation is not null); the words say how far and ask for a new measurement."""
+    from wheelpoly_core.prognosis.recommendation import (
+        AlarmBand,
+        no_alarm_reach,
+        recommendation_text,
+    )
+
+    none = AlarmBand(None, None, None, None, None, None)
+    assert no_alarm_reach(none, 200_000.0, 45_000.0) == 45_000.0
+    assert no_alarm_reach(none, 200_000.0, None) == 200_000.0
+    assert no_alarm_reach(none, 200_000.0, 350_000.0) == 200_000.0
+    some = AlarmBand(80_000.0, 120_000.0, None, "order_level_alarm", "order_level_alarm", None)
+    assert no_alarm_reach(some, 200_000.0, 45_000.0) is None
+    t = recommendation_text(none, 0.1, 200_000.0, 30_000.0, 45_000.0)
+    assert t.startswith("no alarm within 45,000 km of the latest profile, even at the 10 % risk")
+    assert t.endswith("measure again by 75,000 km")  # 30 000 + 45 000 since re-profiling
+    assert "horizon of 200,000 km" in t
+    # verified beyond the horizon: the old words
+    assert recommendation_text(none, 0.1, 200_000.0, 0.0, 250_000.0).startswith(
+        "no alarm within the horizon of 200,000 km"
+    )
+    # a recommendation that is not null is not changed by D_v
+    assert recommendation_text(some, 0.1, 200_000.0, 0.0, 45_000.0) == recommendation_text(
+        some, 0.1, 200_000.0, 0.0
+    )
+
+
+def test_forecast_states_how_far_no_alarm_reaches():
+    """A decaying wheel (no alarm at any risk) with a conformal band from held-out forecasts
+    at horizons 1 000 … 30 000 km: the forecast's no_alarm_within_km is the band's D_v
+    (11 000 km, the 20th longest), in its JSON, and its words ask for a measurement by then;
+    without a conformal band (the model's own) it is the horizon."""
+    from wheelpoly_core.prognosis.model_choice import SHAPES, ShapePlan, ShapeWeights, SkillRecords
+
+    f0 = fc.forecast_profile(start(), growth(-0.2), calibration=calibration(), speed_kmh=300.0)
+    assert f0.no_alarm_within_km == f0.horizon_km and f0.band_verified_km is None
+    h = 1000.0 * np.arange(1, 31)
+    e = np.full((30, len(SHAPES)), np.nan)
+    e[:, 0] = 0.3  # the physics shape's held-out errors [dB]
+    w = ShapeWeights({"physics": 1.0}, {"physics": 0.09}, 0, 30, "fleet", {"physics": 1.0})
+    plan = ShapePlan(w, {}, SkillRecords(np.zeros(0), np.zeros((0, len(SHAPES)))),
+                     SkillRecords(h, e))  # fmt: skip
+    f = fc.forecast_profile(start(), growth(-0.2), calibration=calibration(), speed_kmh=300.0,
+                            shapes=plan, start_mileage_km=5_000.0)  # fmt: skip
+    assert f.recommended_reprofiling_km is None
+    assert f.band_verified_km == 11_000.0 and f.no_alarm_within_km == 11_000.0
+    d = f.to_dict()
+    assert d["no_alarm_within_km"] == 11_000.0 and d["band_verified_km"] == 11_000.0
+    assert d["shapes"]["band"]["conformal"]["verified_km"] == 11_000.0
+    assert f.recommended_reprofiling_text.endswith("measure again by 16,000 km")
+
+
 def _th(name, early, mid, late):
     return Threshold(name, 1.0, "x", mid, mid, None, (early, late), (early, late))
 
@@ -170,3 +224,24 @@ def test_multiplier_band_at_another_risk_is_exact_for_normal_and_log_normal():
     n = cb.Calibration(1.5, 1.5 - Z95 * 0.2, 1.5 + Z95 * 0.2, 0.2, 5, "wheel", 0.5)
     lo, hi = multiplier_band(n, 0.10)
     assert (lo, hi) == pytest.approx((1.5 - Z90 * 0.2, 1.5 + Z90 * 0.2), rel=1e-12)
+
+
+def test_cli_prints_how_far_no_alarm_reaches(capsys):
+    """The CLI's summary line of a null recommendation names d_none when it is short of the
+    horizon (and keeps "beyond the horizon" otherwise)."""
+    from app.cli.forecast import _print_forecast
+    from wheelpoly_core.prognosis.model_choice import SHAPES, ShapePlan, ShapeWeights, SkillRecords
+
+    e = np.full((30, len(SHAPES)), np.nan)
+    e[:, 0] = 0.3
+    w = ShapeWeights({"physics": 1.0}, {"physics": 0.09}, 0, 30, "fleet", {"physics": 1.0})
+    plan = ShapePlan(w, {}, SkillRecords(np.zeros(0), np.zeros((0, len(SHAPES)))),
+                     SkillRecords(1000.0 * np.arange(1, 31), e))  # fmt: skip
+    short = ("recommended re-profiling: none within 11,000 km, as far as the band is verified "
+             "(horizon 200,000 km)")  # fmt: skip
+    full = "recommended re-profiling: beyond the horizon (200,000 km)"
+    for shapes, line in ((plan, short), (None, full)):
+        f = fc.forecast_profile(start(), growth(-0.2), calibration=calibration(),
+                                speed_kmh=300.0, shapes=shapes)  # fmt: skip
+        _print_forecast(f.to_dict())
+        assert line in capsys.readouterr().out.splitlines()

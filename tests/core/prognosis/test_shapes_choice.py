@@ -264,6 +264,24 @@ def test_conformal_quantile_is_the_finite_sample_order_statistic():
     assert band.quantile[0] == pytest.approx(4.5)
     assert band.half_width([0.0, 30_000.0]) == pytest.approx([4.5, 4.5 * 4.0])
     assert conformal.conformal_band(h[:9], np.ones(9), 0.8) is None  # < MIN_SCORES
+    assert band.verified_km == conformal.HORIZON_SCALE_KM  # ten scores, all at H0
+
+
+def test_verified_distance_is_the_twentieth_longest_held_out_horizon():
+    """D_v: at least MIN_BUCKET_SCORES (20) held-out forecasts at or beyond it (by hand:
+    horizons 1 000 … 30 000 km → the 20th longest is 11 000 km); with fewer scores the
+    shortest; none → None. The band carries it and says it in its JSON."""
+    h = 1000.0 * np.arange(1, 31)
+    assert conformal.MIN_BUCKET_SCORES == 20
+    assert conformal.verified_distance_km(h[::-1]) == 11_000.0
+    assert conformal.verified_distance_km(h[:12]) == 1_000.0
+    assert conformal.verified_distance_km([]) is None
+    band = conformal.conformal_band(h, np.ones(30), 0.8)
+    assert band.verified_km == 11_000.0 and band.to_dict()["verified_km"] == 11_000.0
+    # horizons the band drops (not finite, ≤ 0) do not count
+    h2 = np.concatenate([h, [np.nan, -5.0, 0.0, 1e9]])
+    e2 = np.concatenate([np.ones(30), [1.0, 1.0, 1.0, np.nan]])
+    assert conformal.conformal_band(h2, e2, 0.8).verified_km == 11_000.0
 
 
 def _analysis(amplitude_um, order=18, extra_um=0.3):

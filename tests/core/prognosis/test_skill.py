@@ -161,3 +161,28 @@ def test_product_answers_are_the_fleet_forecasts(fleet):
             th = fcs[w.key].threshold("order_level_alarm")
             assert w.answers["wheelpoly"].distance_km == th.distance_km
             assert w.answers["wheelpoly"].band_km == tuple(th.band_km)
+
+
+def test_null_recommendations_are_judged_against_the_distance_they_state(fleet):
+    """A null recommendation says "no alarm within no_alarm_within_km" (d_none ≤ H): its
+    answer is judged against d_none — right (``beyond``) when the truth lies beyond it, a miss
+    with e = d_none − D otherwise; the central crossing keeps H."""
+    from wheelpoly_core.prognosis.forecast import forecast_fleet
+
+    _ws, hs, law = fleet
+    r = skill.backtest_histories(hs, GROWTH, keep_first=3, truth=law, horizon_km=150_000.0)
+    shown = [h.head(3) for h in hs if any(w.key == h.key for w in r.wheels)]
+    fcs, _ = forecast_fleet(shown, GROWTH, quantiles=(0.05, 0.95), risk=0.05,
+                            horizon_km=150_000.0)  # fmt: skip
+    for w in r.wheels:
+        f, a = fcs[w.key], w.answers[skill.PRODUCT_RECOMMENDED]
+        assert w.answers[skill.PRODUCT].horizon_km == 150_000.0
+        if f.recommended_reprofiling_distance_km is None:
+            assert a.horizon_km == min(f.no_alarm_within_km, 150_000.0)
+        else:
+            assert a.horizon_km == 150_000.0
+    # by hand: truth 75 000 km, "no alarm within 40 000 km" is right; within 100 000 km wrong
+    tr = skill.Truth(75_000.0, None, 18, "law")
+    assert skill.score(None, tr, 40_000.0).outcome == "beyond"
+    a = skill.score(None, tr, 100_000.0)
+    assert (a.outcome, a.error_km, a.horizon_km) == ("missed", 25_000.0, 100_000.0)
