@@ -308,8 +308,9 @@ def skill_records(
         u = d[t:] - d[t - 1]
         row = np.full((u.size, len(SHAPES)), np.nan)
         cols = [i for i, s in enumerate(SHAPES) if s in deltas and t >= min_points(s)]
-        for i, v in zip(cols, deltas.at(u, [SHAPES[i] for i in cols]), strict=True):
-            row[:, i] = bmax[t:] - (lv[t - 1] + v).max(axis=1)
+        if cols:  # every shape's predicted band maximum in one pass (row by row the same)
+            v = np.stack(deltas.at(u, [SHAPES[i] for i in cols]))  # (S, P, J)
+            row[:, cols] = (bmax[t:] - (lv[t - 1] + v).max(axis=2)).T
         hs.append(u)
         es.append(row)
     # at the precision they are stored with (0.1 km, 10⁻⁴ dB): records computed now and
@@ -362,11 +363,13 @@ def choose_weights(
     fleet = fleet if fleet is not None else SkillRecords.empty()
     logw, mse, ns = {}, {}, {}
     n_own_all = n_fleet_all = 0
+    so = scale(own.horizon_km) if own.n else None  # the horizons' scale, once
+    sf = scale(fleet.horizon_km) if fleet.n else None
     for i, s in enumerate(SHAPES):
         if s not in available:
             continue
-        uo = own.error_db[:, i] / scale(own.horizon_km) if own.n else np.zeros(0)
-        uf = fleet.error_db[:, i] / scale(fleet.horizon_km) if fleet.n else np.zeros(0)
+        uo = own.error_db[:, i] / so if own.n else np.zeros(0)
+        uf = fleet.error_db[:, i] / sf if fleet.n else np.zeros(0)
         uo, uf = uo[np.isfinite(uo)], uf[np.isfinite(uf)]
         n0 = min(_FLEET_PSEUDO_RECORDS, uf.size)
         n = uo.size + n0

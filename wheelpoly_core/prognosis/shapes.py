@@ -175,10 +175,11 @@ def fit_order_shapes(distance_km, level_db, shapes=FITTED_SHAPES):
     out = ShapeFits()
     clip = _clip_delta
     rate = _line(x, y)[1]
+    flat = np.ptp(x) == 0  # one distance: no shape
     # each shape a function of uu = u/10³ as a column (P, 1) [Mm]: ShapeFits.at evaluates
     # several at one u with uu computed once (a crossing search evaluates all at each probe)
     for name in shapes:
-        if k < _MIN_POINTS[name] or np.ptp(x) == 0:
+        if k < _MIN_POINTS[name] or flat:
             continue
         if name == "rate":
             out.add(name, lambda uu, r=rate: clip(uu * r))

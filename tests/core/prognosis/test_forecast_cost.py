@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 
 import numpy as np
 import pytest
@@ -237,6 +238,90 @@ def _old_fit_wheel(
     )
 
 
+def _old_skill_records(
+    mileage_km,
+    amplitude_um: np.ndarray,
+    growth_db_per_1000km,
+    *,
+    prior=None,
+    max_origins: int = mc.MAX_ORIGINS,
+    order_error: bool = False,
+):
+    """model_choice.skill_records before the cuts (each shape's error row on its own)."""
+    from wheelpoly_core.errors import WheelpolyError
+    from wheelpoly_core.prognosis import calibration as cb
+
+    d = np.asarray(mileage_km, dtype=float)
+    a = np.asarray(amplitude_um, dtype=float)
+    g = np.asarray(growth_db_per_1000km, dtype=float)
+    k = d.size
+    if k < 3:
+        return mc.SkillRecords.empty()
+    lv = mc._levels(a)
+    bmax = lv.max(axis=1)
+    hs, es = [], []
+    for t in range(max(2, k - int(max_origins)), k):
+        own = None
+        if t >= cb.MIN_PROFILES:
+            try:
+                own = cb.fit_wheel(d[:t], a[:t], g, order_error=order_error)
+            except (WheelpolyError, ValueError, FloatingPointError):
+                own = None
+        deltas = mc.shape_deltas(d[:t], a[:t], cb.calibrate(own, prior).order_rates(g)[0])
+        u = d[t:] - d[t - 1]
+        row = np.full((u.size, len(mc.SHAPES)), np.nan)
+        cols = [i for i, s in enumerate(mc.SHAPES) if s in deltas and t >= mc.min_points(s)]
+        for i, v in zip(cols, deltas.at(u, [mc.SHAPES[i] for i in cols]), strict=True):
+            row[:, i] = bmax[t:] - (lv[t - 1] + v).max(axis=1)
+        hs.append(u)
+        es.append(row)
+    # at the precision they are stored with (0.1 km, 10⁻⁴ dB): records computed now and
+    # records read back from a stored forecast give the same weights and band
+    h = np.round(np.concatenate(hs)[-mc.MAX_RECORDS :], 1)
+    e = np.round(np.vstack(es)[-mc.MAX_RECORDS :], 4)
+    return mc.SkillRecords(h, e)
+
+
+def _old_choose_weights(
+    own: mc.SkillRecords | None,
+    fleet: mc.SkillRecords | None = None,
+    *,
+    available: Sequence[str] = mc.SHAPES,
+    prior: dict[str, float] | None = None,
+):
+    """model_choice.choose_weights before the cuts (the horizons' scale per shape)."""
+    prior = prior or mc.PRIOR
+    own = own if own is not None else mc.SkillRecords.empty()
+    fleet = fleet if fleet is not None else mc.SkillRecords.empty()
+    logw, mse, ns = {}, {}, {}
+    n_own_all = n_fleet_all = 0
+    for i, s in enumerate(mc.SHAPES):
+        if s not in available:
+            continue
+        uo = own.error_db[:, i] / mc.scale(own.horizon_km) if own.n else np.zeros(0)
+        uf = fleet.error_db[:, i] / mc.scale(fleet.horizon_km) if fleet.n else np.zeros(0)
+        uo, uf = uo[np.isfinite(uo)], uf[np.isfinite(uf)]
+        n0 = min(mc._FLEET_PSEUDO_RECORDS, uf.size)
+        n = uo.size + n0
+        n_own_all, n_fleet_all = max(n_own_all, uo.size), max(n_fleet_all, uf.size)
+        if n == 0:
+            continue
+        m2 = (float((uo**2).sum()) + (n0 * float((uf**2).mean()) if n0 else 0.0)) / n
+        mse[s], ns[s] = m2, n
+    if not mse or set(mse) == {"physics"}:
+        return mc.physics_only(n_own_all, n_fleet_all)
+    n_eff = min(ns.values())
+    for s, m2 in mse.items():
+        logw[s] = math.log(prior[s]) - 0.5 * n_eff * math.log(m2 + mc._EPS_DB2)
+    top = max(logw.values())
+    w = {s: math.exp(v - top) for s, v in logw.items()}
+    tot = sum(w.values())
+    w = {s: v / tot for s, v in w.items()}
+    src = "wheel+fleet" if n_own_all and n_fleet_all else ("wheel" if n_own_all else "fleet")
+    full_mse: dict[str, float | None] = {s: mse.get(s) for s in mc.SHAPES if s in available}
+    return mc.ShapeWeights(w, full_mse, n_own_all, n_fleet_all, src, dict(prior))
+
+
 def _old_signal_orders(amplitude_um):
     a = np.asarray(amplitude_um, dtype=float)
     return a.max(axis=0) >= max(mc._MIN_SIGNAL_UM, mc._SIGNAL_RATIO * float(np.median(a)))
@@ -249,6 +334,8 @@ def _old(monkeypatch, *, basis: bool = False):
     monkeypatch.setattr(fmod, "first_crossings", _old_first_crossings)
     monkeypatch.setattr(cb, "_fit_wheel", _old_fit_wheel)
     monkeypatch.setattr(mc, "signal_orders", _old_signal_orders)
+    monkeypatch.setattr(mc, "skill_records", _old_skill_records)
+    monkeypatch.setattr(mc, "choose_weights", _old_choose_weights)
     cb._FIT_CACHE.clear()  # the fits of the new formulation are not served to the old
     if basis:
         monkeypatch.setattr(fmod, "oor_basis", _old_oor_basis)
