@@ -16,7 +16,9 @@ Measured in one run (docs/decisions/prognosis_backtest.md):
    2–3), the line through the last two points, the least-squares line in dB, the exponential in µm):
    median / 90th percentile |error| [km], share late by > 20 % of the remaining distance,
    band coverage (nominal 90 %), share of "not within the horizon" answers that are right,
-   wheels closer than the last-two-points line; then per family the median signed error
+   wheels closer than the last-two-points line (a null recommendation is judged against the
+   distance it states, ``no_alarm_within_km``; the targets' lines also print the judgement
+   against the whole horizon); then per family the median signed error
    [% of the remaining distance]; then the targets, met or not.
 4. **speed** — one wheel's forecast (``forecast_fleet`` of one history: calibration and
    forecast) warm, best of ``--repeats``, and a fleet of 64 wheels; wall and CPU time (the
