@@ -149,6 +149,27 @@ def _line(x: np.ndarray, y: np.ndarray, w: np.ndarray | None = None):
     return ym - slope * xm, slope
 
 
+def _shape_lines(x: np.ndarray, y: np.ndarray, names) -> dict[str, tuple]:
+    """The least-squares lines of :func:`fit_order_shapes`: ``rate`` (the levels), and of
+    *names*, ``rm_law`` (ln L weighted by L²) and ``linear_um`` (the amplitudes, no
+    overflow), each (c, s) of (J,). With two or more orders in one :func:`_line` of their
+    columns side by side (the unweighted ones weighted by ones: the same sums, column by
+    column); a single order's lines one by one (a one-column sum is reduced in another
+    order by numpy, so stacking would change its last bits)."""
+    cols: dict[str, tuple] = {"rate": (y, None)}
+    if "rm_law" in names:
+        cols["rm_law"] = (np.log(np.maximum(y, _MIN_RM_LEVEL_DB)), y**2)
+    if "linear_um" in names:
+        cols["linear_um"] = (10.0 ** (np.minimum(y, _MAX_DELTA_DB) / 20.0), None)  # no overflow
+    j = y.shape[1]
+    if j < 2 or len(cols) == 1:
+        return {s: _line(x, v, w) for s, (v, w) in cols.items()}
+    ones = np.ones_like(y)
+    c, sl = _line(x, np.hstack([v for v, _ in cols.values()]),
+                  np.hstack([ones if w is None else w for _, w in cols.values()]))  # fmt: skip
+    return {s: (c[i * j : (i + 1) * j], sl[i * j : (i + 1) * j]) for i, s in enumerate(cols)}
+
+
 def fit_order_shapes(distance_km, level_db, shapes=FITTED_SHAPES):
     """Fit each shape of *shapes* to every order's levels (module docstring).
 
@@ -174,8 +195,10 @@ def fit_order_shapes(distance_km, level_db, shapes=FITTED_SHAPES):
     xk = float(x[-1])
     out = ShapeFits()
     clip = _clip_delta
-    rate = _line(x, y)[1]
     flat = np.ptp(x) == 0  # one distance: no shape
+    lines = _shape_lines(x, y, [s for s in ("rm_law", "linear_um")
+                                if s in shapes and k >= _MIN_POINTS[s] and not flat])  # fmt: skip
+    rate = lines["rate"][1]
     # each shape a function of uu = u/10³ as a column (P, 1) [Mm]: ShapeFits.at evaluates
     # several at one u with uu computed once (a crossing search evaluates all at each probe)
     for name in shapes:
@@ -195,7 +218,7 @@ def fit_order_shapes(distance_km, level_db, shapes=FITTED_SHAPES):
             out.add(name, quad)
         elif name == "rm_law":
             ok = np.all(y > _MIN_RM_LEVEL_DB, axis=0)
-            ln_a, ln_b = _line(x, np.log(np.maximum(y, _MIN_RM_LEVEL_DB)), y**2)
+            ln_a, ln_b = lines["rm_law"]
             cap = math.log(_MAX_DELTA_DB)
             now = np.exp(np.minimum(ln_a + ln_b * xk, cap))
 
@@ -205,8 +228,7 @@ def fit_order_shapes(distance_km, level_db, shapes=FITTED_SHAPES):
 
             out.add(name, rm)
         elif name == "linear_um":
-            amp = 10.0 ** (np.minimum(y, _MAX_DELTA_DB) / 20.0)  # no overflow
-            a0, v = _line(x, amp)
+            a0, v = lines["linear_um"]
             now = np.maximum(a0 + v * xk, _MIN_AMPLITUDE_UM)
 
             def lin(uu, a0=a0, v=v, now=now):

@@ -591,3 +591,20 @@ def test_wheel_fits_equal_the_formulation_before(histories):
                 assert cb._fit_wheel(*args) == want
                 n += 1
     assert n >= 40
+
+
+@pytest.mark.parametrize("j", [1, 2, 21])
+def test_shape_lines_side_by_side_equal_the_lines_one_by_one(j):
+    """fit_order_shapes' lines of the levels, ln L and the amplitudes in one _line of their
+    columns side by side (two or more orders) or one by one (one order): every shape equal,
+    bit for bit, to the formulation before, with 3, 4 and 7 profiles (repeat visits too)."""
+    rng = np.random.default_rng(j)
+    u = np.array([0.0, 10.0, 5e3, 1e5, 3e6])
+    for d in ([1e3, 9e3, 21e3], [1e3, 9e3, 21e3, 30e3],
+              [1e3, 9e3, 21e3, 30e3, 30.05e3, 44e3, 52e3]):  # fmt: skip
+        d = np.array(d)
+        y = rng.normal(8.0, 6.0, (d.size, j)) + np.linspace(0, 5, d.size)[:, None]
+        new, old = shp.fit_order_shapes(d, y), _old_fit_order_shapes(d, y)
+        assert new.keys() == old.keys() and len(new) == 5
+        for s in new:
+            assert np.array_equal(new[s](u), old[s](u), equal_nan=True), (s, d.size)
