@@ -365,6 +365,7 @@ def plan_rows(session: Session, trainset: str | None, *, full: bool = False) -> 
             "start_mileage_km": doc.get("start_mileage_km"),
             "updated_at": _iso(fc.updated_at) if fc else None,
             "model_disagrees": bool(doc.get("model_disagrees")) if fc else None,
+            "no_alarm_within_km": fc.no_alarm_within_km if fc else None,
         }  # fmt: skip
         if full:
             row["growth_db_per_1000km"] = doc.get("growth_db_per_1000km")

@@ -216,8 +216,9 @@ async def reprofiling_plan(
     )  # fmt: skip
 
 
-#: The plan's CSV columns: the plan's own, then the dates against today.
-PLAN_CSV_COLUMNS = [*jobs.PLAN_COLUMNS, *calendar.DATE_COLUMNS]
+#: The plan's CSV columns: the plan's own, then the dates against today, then the columns
+#: added later (at the end, so that no earlier column moves).
+PLAN_CSV_COLUMNS = [*jobs.PLAN_COLUMNS, *calendar.DATE_COLUMNS, "no_alarm_within_km"]
 
 
 def _dated_plan_rows(session, trainset):
