@@ -1,5 +1,5 @@
-"""Server CPU of one profile upload by component, without the forecast refresh (issue 17,
-"uploads at speed": the base upload path caps the rate before any refresh).
+"""Server CPU of one profile upload by component, with or without the forecast refresh
+(issue 17, "uploads at speed": the base upload path caps the rate before any refresh).
 
 Builds the demo trainset (64 wheels, 448 profiles) in a fresh database (a temporary SQLite
 file, or a fresh schema of ``--db`` PostgreSQL), then posts ``--uploads`` new ``.dat``
@@ -37,8 +37,10 @@ def _parts():
     """(module, attribute, label) of the timed parts; a part missing from a tree is skipped."""
     import app.api.routes.measurements as route
     from app.db import repositories as repo
-    from app.services import health, ingest
+    from app.services import forecasts, health, ingest, shape_choice
     from app.services.ingest import orchestration, storage, validation
+    from wheelpoly_core import prognosis
+    from wheelpoly_core.prognosis import model_choice
 
     return [
         (ingest, "parse_profile", "parse (.dat → arrays)"),
@@ -58,6 +60,22 @@ def _parts():
         (validation.repo, "reprofilings_around", "      re-profilings around (old)"),
         (validation.repo, "last_reprofiling", "      last re-profiling (old)"),
         (storage.repo, "mileage_since_reprofiling", "    mileage since (old)"),
+        (storage, "refresh_forecast", "    forecast refresh (all below)"),
+        (forecasts, "load_inputs", "      inputs (profiles, band amplitudes)"),
+        (forecasts.repo, "trainset_forecast_rows", "      trainset's forecast rows query"),
+        (forecasts, "own_fit", "      own fit"),
+        (forecasts, "stored_fleet", "      trainset's stored fits and records"),
+        (forecasts, "fleet_prior_for", "      fleet prior"),
+        (forecasts, "calibration_for", "      calibration"),
+        (shape_choice, "candidate_shapes", "      candidate shapes"),
+        (forecasts, "shape_plan_for", "      shape plan (own held-out records)"),
+        (model_choice, "skill_records", "        own held-out records (core)"),
+        (forecasts, "compute", "      forecast + document"),
+        (prognosis, "forecast_profile", "        forecast_profile (core)"),
+        (forecasts, "store_latest", "      forecast row write (old)"),
+        (forecasts, "_store_many", "      forecast row write"),
+        (forecasts, "_forecast_row", "      stored forecast row (old)"),
+        (forecasts.repo, "stored_own_fit_texts", "      trainset's own fits query (old)"),
         (storage, "refresh_health", "    health refresh"),
         (health.repo, "latest_state", "      health state query"),
         (health, "_compute", "      health reasons"),
@@ -118,6 +136,12 @@ def run(url: str, tmp: Path, args) -> dict:
     with application.state.sessionmaker() as session:
         key = create_key(session, "uploader", name="bench")
     items = fs.upload_items(1, args.skip + args.warmup + args.uploads)[args.skip :]
+    from app.services import forecasts as fsvc
+    from wheelpoly_core.prognosis import calibration as cb
+
+    # --cold: a wheel's first refresh since the start (or since its entries were evicted)
+    names = ("_FIT_CACHE", "_BAND_CACHE", "_OWN_CACHE")
+    caches = [c for m in (cb, fsvc) for n in names if (c := getattr(m, n, None)) is not None]
     out: dict = {}
 
     async def go():
@@ -128,6 +152,9 @@ def run(url: str, tmp: Path, args) -> dict:
                     if i == args.warmup:
                         acc.clear()
                         c0 = time.process_time()
+                    if args.cold:
+                        for cache in caches:
+                            cache.clear()
                     r = await c.post("/api/v1/profiles", data=fields,
                                      files={"file": ("p.dat", data)},
                                      headers={"X-API-Key": key})  # fmt: skip
@@ -147,6 +174,10 @@ def main(argv=None) -> int:
     ap.add_argument("--uploads", type=int, default=100)
     ap.add_argument("--warmup", type=int, default=20)
     ap.add_argument("--refresh", default="false", help="WHEELPOLY_FORECAST_ON_UPLOAD")
+    ap.add_argument("--cold", action="store_true",
+                    help="empty the process's fit, band-amplitude and stored-fit caches before "
+                    "every upload (a wheel's first refresh since the start: a large fleet's "
+                    "usual case)")  # fmt: skip
     ap.add_argument("--repo", default=str(HERE.parent), help="the checkout whose code runs")
     ap.add_argument("--url", default=None,
                     help="a database already built (by --build-only): no build, for runs of "
