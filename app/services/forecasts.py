@@ -100,6 +100,8 @@ class GrowthConfig:
 
 
 _lock = threading.Lock()
+#: "not read by the caller" (the default of the arguments a caller may pass already read)
+_UNREAD = object()
 
 
 @functools.lru_cache(maxsize=8)
@@ -315,19 +317,25 @@ def load_inputs(
     latest: Profile | None = None,
     latest_analysis: Any = None,
     keep_analysis: bool = False,
+    since_km: Any = _UNREAD,
 ) -> WheelInputs:
     """The :class:`WheelInputs` of *wheel* (its profiles since the latest re-profiling).
 
     *latest_analysis* is the ``ProfileAnalysis`` the upload of *latest* has just computed
     from the same samples: when *latest* starts the forecast it is used instead of
     re-analysing the stored samples (the upload-time refresh's largest fixed cost).
+    *since_km*: the mileage of the wheel's latest re-profiling (None: never re-profiled)
+    when the caller has read it in the same transaction (the upload's mileage check has).
     """
     from wheelpoly_core.analysis import analyze_profile
     from wheelpoly_core.prognosis.trajectory import start_profile
 
     band = (s.order_band_low, s.order_band_high)
-    rp = repo.last_reprofiling(session, wheel.id)
-    since = None if rp is None else rp.mileage_km
+    if since_km is _UNREAD:
+        rp = repo.last_reprofiling(session, wheel.id)
+        since = None if rp is None else rp.mileage_km
+    else:
+        since = since_km
     profiles = repo.list_profiles(
         session, wheel.id, since_mileage_km=since, options=_PROFILE_COLUMNS
     )
@@ -493,18 +501,21 @@ def _parsed_own_fit(d: dict | None) -> tuple:
     return _fit_from_dict(d), rec
 
 
-def stored_fleet(session: Session, trainsets) -> list[tuple[int, Any, Any]]:
+def stored_fleet(session: Session, trainsets, *, rows=None) -> list[tuple[int, Any, Any]]:
     """(wheel id, stored own fit, stored held-out records) of every forecast row of
     *trainsets*, in the order of ``repo.stored_own_fits``: the same values as parsing its
-    rows, from the stored JSON texts, each text parsed once per process (cache by digest)."""
+    rows, from the stored JSON texts, each text parsed once per process (cache by digest).
+    (*rows*: ``(wheel id, own-fit text, …)`` of the trainsets, when the caller has read them:
+    ``repo.trainset_forecast_rows``.)"""
     import hashlib
     import json
 
-    rows = repo.stored_own_fit_texts(session, trainsets)
+    if rows is None:
+        rows = repo.stored_own_fit_texts(session, trainsets)
     out: list[tuple[int, Any, Any]] = []
     todo: list[tuple[int, bytes, str]] = []
     with _own_lock:
-        for i, (wid, text) in enumerate(rows):
+        for i, (wid, text, *_) in enumerate(rows):
             if text is None:
                 out.append((wid, None, None))
                 continue
@@ -768,9 +779,6 @@ def _short_reach(doc: dict[str, Any]) -> float | None:
     return float(reach)
 
 
-_UNREAD = object()
-
-
 def store_latest(
     session: Session,
     wheel_id: int,
@@ -815,16 +823,30 @@ def store_latest(
 
 
 def store_latest_many(
-    session: Session, entries: list[tuple], *, mode: str, job_id: int | None = None
+    session: Session,
+    entries: list[tuple],
+    *,
+    mode: str,
+    job_id: int | None = None,
+    stored: dict[int, int | None] | None = None,
 ) -> set[int]:
     """:func:`store_latest` of many wheels (no commit): *entries* ``(wheel_id, trainset, doc,
     encoded, own)`` with the document also as encoded JSON (``app.db.json_codec.encode``,
     written as is); the stored rows' profile ids read in one query, the stored rows updated
     in one executemany statement and the missing ones inserted in one (no row object enters
     the session). The same rule: a forecast from an older profile than the stored one's is
-    not stored unless that profile was withdrawn or moved. Returns the wheel ids stored."""
-    stored = repo.forecast_profile_ids(session, [e[0] for e in entries])
-    updates, inserts, done = [], [], set()
+    not stored unless that profile was withdrawn or moved. Returns the wheel ids stored.
+    (*stored*: wheel id → the profile id of its stored row, of the entries' wheels that have
+    one, when the caller has read them in the same transaction.)"""
+    return set(_store_many(session, entries, mode=mode, job_id=job_id, stored=stored))
+
+
+def _store_many(session, entries, *, mode, job_id, stored) -> dict[int, dict]:
+    """:func:`store_latest_many`; returns wheel id → the values written of each wheel stored
+    (its ``result`` the encoded text)."""
+    if stored is None:
+        stored = repo.forecast_profile_ids(session, [e[0] for e in entries])
+    updates, inserts, done = [], [], {}
     for wheel_id, trainset, doc, encoded, own in entries:
         pid = doc.get("profile_id")
         exists = wheel_id in stored
@@ -843,7 +865,7 @@ def store_latest_many(
             if mode != "screening":
                 values.pop("own_fit")  # the fleet prior pools screening fits: keep the stored one
             updates.append(values)
-        done.add(wheel_id)
+        done[wheel_id] = values
     repo.update_forecasts(session, updates)
     docs = {e[0]: e[2] for e in entries}
 
@@ -867,13 +889,23 @@ def refresh_forecast(
     *,
     latest: Profile | None = None,
     latest_analysis: Any = None,
+    reprofilings: Any = None,
 ) -> WheelForecast | None:
     """Recompute and store *wheel*'s screening forecast from its stored profiles (inside the
     caller's transaction, no commit): called by the upload and re-profiling paths before
     the health refresh, so the health's ``forecast`` reason is current. A wheel with nothing
     to forecast from loses its stored forecast. Never raises for a forecast that cannot be
     made (the row is removed and the reason logged): an upload must not fail because of it.
-    *latest_analysis*: the upload's fresh analysis of *latest* (see :func:`load_inputs`).
+    *latest_analysis*: the upload's fresh analysis of *latest* (see :func:`load_inputs`);
+    *reprofilings*: the wheel's ``repo.ReprofilingMarks`` read in this transaction under
+    the wheel's lock (the upload's mileage check), so they are not read again.
+
+    Returns the stored values as a :class:`WheelForecast` that is **not** in the session
+    (the row is written by one statement, as the fleet job writes its rows; its ``result``
+    is the document), or None when nothing was stored. Its reads: the wheel's profiles, then
+    in one statement the trainset's forecast rows (their own fits for the fleet prior and the
+    held-out records, whether this wheel has a row and from which profile) and the latest
+    shape choice's shapes.
     """
     if not s.forecast_on_upload:
         return None
@@ -884,19 +916,24 @@ def refresh_forecast(
     ):
         _defer(session, wheel.id, s)
         return None
-    inputs = load_inputs(session, wheel, s, latest=latest, latest_analysis=latest_analysis)
-    row = _forecast_row(session, wheel.id)
+    since_km = _UNREAD
+    if reprofilings is not None:
+        since_km = max((r.mileage_km for r in reprofilings.rows), default=None)
+    inputs = load_inputs(
+        session, wheel, s, latest=latest, latest_analysis=latest_analysis, since_km=since_km
+    )
+    rows, latest_shapes = repo.trainset_forecast_rows(session, wheel.trainset)
+    own_row = {wid: pid for wid, _, pid in rows if wid == wheel.id}
     if inputs.start is None:
-        if row is not None:
-            session.delete(row)
-            session.flush()
+        if own_row:
+            repo.delete_forecast(session, wheel.id)
         return None
     config = upload_config(s)
     limits = limits_of(s)
     try:
         g, note = growth_rates(config, inputs.radius_m)
         fit = own_fit(inputs, g, limits.band)
-        stored = stored_fleet(session, [wheel.trainset])
+        stored = stored_fleet(session, [wheel.trainset], rows=rows)
         prior = fleet_prior_for(
             session, [wheel.trainset], {wheel.id: fit}, fits=[(w, f) for w, f, _ in stored]
         )
@@ -907,7 +944,7 @@ def refresh_forecast(
         fleet = SkillRecords.concat([r for w, _, r in stored if w != wheel.id])
         plan = shape_plan_for(
             inputs, g, limits.band, cal, (), fleet=fleet,
-            candidates=candidate_shapes(session, s),
+            candidates=candidate_shapes(session, s, latest=latest_shapes),
         )  # fmt: skip
         doc = compute(
             inputs, g, cal, limits,
@@ -917,17 +954,22 @@ def refresh_forecast(
         )  # fmt: skip
     except Exception:
         log.exception("forecast of %s failed", wheel.key)
-        if row is not None:
-            session.delete(row)
-            session.flush()
+        if own_row:
+            repo.delete_forecast(session, wheel.id)
         return None
     doc["operating_profile"] = config.to_dict() | {"km_per_day": s.forecast_km_per_day}
+    from app.db.json_codec import encode
+
     # the own fit row also keeps the wheel's held-out errors: its fleet's shape weights and
     # conformal band pool them (shape_plan_for)
-    return store_latest(
-        session, wheel.id, wheel.trainset, doc, mode="screening",
-        own=own_fit_doc(fit, plan.own), _row=row,
-    )  # fmt: skip
+    entry = (wheel.id, wheel.trainset, doc, encode(doc), own_fit_doc(fit, plan.own))
+    done = _store_many(session, [entry], mode="screening", job_id=None, stored=own_row)
+    for held in [o for o in session.identity_map.values() if type(o) is WheelForecast]:
+        if held.__dict__.get("wheel_id", wheel.id) == wheel.id:  # (expired: wheel unknown)
+            session.expire(held)  # a row object read earlier in this session: not stale
+    if wheel.id not in done:
+        return None
+    return WheelForecast(**(done[wheel.id] | {"result": doc}))
 
 
 # deferred refresh (``forecast_on_upload=deferred``): a durable queue row per wheel, written

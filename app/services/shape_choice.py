@@ -29,6 +29,7 @@ Cost: seven backtests of the histories, ≈ 7 × 25 ms CPU per history (≈ 35 s
 from __future__ import annotations
 
 import dataclasses
+import functools
 import logging
 from typing import Any
 
@@ -66,26 +67,36 @@ _SELECTION_NOTE = (
 AUTO = "auto"
 
 
-def candidate_shapes(session: Session, s: Settings) -> str:
+def candidate_shapes(session: Session, s: Settings, *, latest: Any = repo.NOT_READ) -> str:
     """The shapes a forecast may weigh, as ``model_choice.shape_set`` reads them: the setting
     (``WHEELPOLY_FORECAST_SHAPES``), or with ``auto`` the latest stored choice (every shape
-    while none is stored)."""
+    while none is stored). (*latest*: the latest stored choice's ``shapes``, or None when
+    none is stored, when the caller has read it in the same transaction:
+    ``repo.trainset_forecast_rows``.)"""
     spec = (s.forecast_shapes or "").strip()
     if spec.lower() != AUTO:
         return spec
+    if latest is repo.NOT_READ:
+        row = repo.latest_shape_choice(session)
+        latest = None if row is None else row.shapes
+    if latest is None:
+        return "all"
+    return _known(latest)
+
+
+@functools.lru_cache(maxsize=64)
+def _known(shapes: str) -> str:
+    """*shapes* when this version knows every shape it names, else ``all``."""
     from wheelpoly_core.errors import InvalidInput
     from wheelpoly_core.prognosis.model_choice import shape_set
 
-    row = repo.latest_shape_choice(session)
-    if row is None:
-        return "all"
     try:  # a choice stored by another version may name a shape this one does not know
-        shape_set(row.shapes)
+        shape_set(shapes)
     except InvalidInput:
-        log.warning("stored shape choice %s names unknown shapes (%s): all shapes weighed",
-                    row.id, row.shapes)  # fmt: skip
+        log.warning("the stored shape choice names unknown shapes (%s): all shapes weighed",
+                    shapes)  # fmt: skip
         return "all"
-    return row.shapes
+    return shapes
 
 
 def choice_doc(row: ShapeChoice) -> dict[str, Any]:

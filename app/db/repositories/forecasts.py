@@ -12,6 +12,8 @@ from app.db.base import utcnow
 from app.db.models import ForecastRefresh, Trainset, Wheel, WheelForecast, WheelHealth
 
 __all__ = [
+    "NOT_READ",
+    "delete_forecast",
     "done_refresh",
     "enqueue_refresh",
     "forecast_profile_ids",
@@ -25,6 +27,7 @@ __all__ = [
     "plan_source_rows",
     "stored_own_fit_texts",
     "stored_own_fits",
+    "trainset_forecast_rows",
     "update_forecasts",
 ]
 
@@ -128,6 +131,43 @@ def stored_own_fit_texts(session: Session, trainsets) -> list[tuple[int, str | N
             )
         ).all()
     )
+
+
+#: :func:`trainset_forecast_rows`' second value when the trainset has no forecast row
+#: (the latest shape choice was not read)
+NOT_READ = object()
+
+
+def trainset_forecast_rows(session: Session, trainset: str) -> tuple[list[tuple], Any]:
+    """``(rows, shapes)``: (wheel id, own fit as its stored JSON text, profile id) of every
+    forecast row of *trainset* — :func:`stored_own_fit_texts` with the profile id the row was
+    made from, so the upload-time refresh also learns whether its own wheel has a row (and
+    from which profile) without a query of its own — and, in the same statement, the
+    ``shapes`` of the latest stored shape choice (None when none is stored; :data:`NOT_READ`
+    when the trainset has no row to carry it)."""
+    from sqlalchemy import Text, cast
+
+    from app.db.models import ShapeChoice
+
+    fc = WheelForecast
+    latest = select(ShapeChoice.shapes).order_by(ShapeChoice.id.desc()).limit(1).scalar_subquery()
+    got = session.execute(
+        select(fc.wheel_id, cast(fc.own_fit, Text), fc.profile_id, latest).where(
+            fc.trainset == trainset
+        )
+    ).all()
+    if not got:
+        return [], NOT_READ
+    return [tuple(r[:3]) for r in got], got[0][3]
+
+
+def delete_forecast(session: Session, wheel_id: int) -> None:
+    """Delete the wheel's forecast row (no commit; a row object in the session is deleted
+    through the session, so it does not go stale)."""
+    row = forecast_row(session, wheel_id)  # (the session's row object, if it holds one)
+    if row is not None:
+        session.delete(row)
+        session.flush()
 
 
 def plan_source_rows(session: Session, trainset: str | None):

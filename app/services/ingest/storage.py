@@ -253,8 +253,9 @@ def write_new(
                     set_committed_value(record, name, orjson.loads(value.text))
             if isinstance(record, Profile):  # the screening forecast first: the health reads it
                 refresh_forecast(
-                    session, record.wheel, settings, latest=record, latest_analysis=analysis
-                )
+                    session, record.wheel, settings, latest=record, latest_analysis=analysis,
+                    reprofilings=marks,
+                )  # fmt: skip
             refresh_health(session, record.wheel, settings)
             session.commit()
             if store is not None:  # a collection may have moved it meanwhile: back in place
