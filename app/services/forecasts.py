@@ -350,8 +350,10 @@ def load_inputs(
     start, error = None, None
     try:
         analysis = fresh
-        if analysis is None:
-            analysis = analyze_profile(repo.profile_samples(last, store_for(s)), radius_m=radius)
+        if analysis is None:  # the start reads neither the flats nor the third-octave bands
+            lean = {} if keep_analysis else {"third_octave": False, "flats": False}
+            samples = repo.profile_samples(last, store_for(s))
+            analysis = analyze_profile(samples, radius_m=radius, **lean)
         start = start_profile(analysis)
     except Exception as exc:  # e.g. a partial revolution cannot start a forecast
         error = f"the latest profile cannot start a forecast: {exc}"

@@ -184,3 +184,38 @@ def test_the_refresh_applies_the_latest_shape_choice_read_with_the_trainset_rows
                 assert len(weights) > 2
             else:
                 assert set(weights) <= want and set(weights) & want
+
+
+def test_a_refresh_without_the_fresh_analysis_reanalyses_lean_to_the_same_forecast(
+    app, client, auth, monkeypatch
+):
+    """A refresh that re-analyses the latest profile's stored samples (the deferred drainer,
+    a correction, a withdrawal) analyses them without the flat search and third-octave
+    bands, which the forecast's start does not read: the stored forecast is the one of the
+    full analysis, value for value."""
+    import wheelpoly_core.analysis as an
+
+    s = app.state.settings
+    for i, (km, amp) in enumerate(((100_000.0, 8.0), (105_000.0, 9.0), (110_000.0, 10.0))):
+        _upload(client, auth, km, amp, seed=i, day=1 + i)
+    real = an.analyze_profile
+    seen = []
+
+    def spy(*a, full=False, **k):
+        seen.append(dict(k))
+        if full:
+            k.pop("flats", None), k.pop("third_octave", None)
+        return real(*a, **k)
+
+    docs = {}
+    for full in (False, True):
+        monkeypatch.setattr(
+            an, "analyze_profile", lambda *a, full=full, **k: spy(*a, full=full, **k)
+        )
+        with app.state.sessionmaker() as session:
+            wheel = repo.get_wheel_by_key(session, KEY)
+            assert fsvc.refresh_forecast(session, wheel, s) is not None
+            session.commit()
+            docs[full] = _doc(session, wheel.id)
+    assert seen[0] == {"radius_m": seen[0]["radius_m"], "third_octave": False, "flats": False}
+    assert docs[False] == docs[True]
