@@ -28,6 +28,7 @@ __all__ = [
     "cancel_job",
     "create_job",
     "estimate_cost_s",
+    "full_s_per_car_revolution",
     "get_job",
     "job_out",
     "plan_page",
@@ -83,11 +84,24 @@ def _check_engine_range(body: ForecastIn, settings: Settings | None) -> None:
         )
 
 
-#: Estimated worker time of the wear loop per car, iteration and simulated revolution [s]
-#: (the hostile pass: 200 iterations × 30 revolutions × 8 cars took about 7 h, 0.5 s each)
-#: and of one screening forecast per wheel [s] (forecast_profile ≈ 24 ms on a demo profile).
-FULL_S_PER_CAR_REVOLUTION = 0.5
+#: Estimated worker time [s] of one car-revolution of the wear loop (``mode: full``) at
+#: 300 km/h; at speed v it is this × 300 km/h / v (the engine's time step is fixed, 20 µs: a
+#: revolution at 30 km/h is 10× the steps of one at 300). Measured by ``benchmarks/job_cost.py``
+#: (whole jobs of one car of the demo trainset through the job coordinator, process CPU, load
+#: 4–10: 0.025–0.031 s at 300 km/h, 0.064–0.093 at 100, 0.21–0.28 at 30; least squares
+#: ≈ 0.0275 × 300/v; docs/decisions/forecast_jobs.md, "Cost estimate"). Was one 0.5 s at
+#: every speed: 16–20× the CPU at 300 km/h, 2× at 30 (the forecast note's 0.5 s per default
+#: *iteration* read as per revolution).
+FULL_S_PER_CAR_REVOLUTION_AT_300 = 0.025
+#: Estimated worker time of one screening forecast per wheel [s], coordinator included
+#: (measured 14–17 ms at 64 wheels; ≈ 20 ms per wheel at 1 024 wheels, where the fleet
+#: pooling has grown: docs/decisions/fleet.md; the limits it sets bite at ≥ 2 000 wheels).
 SCREENING_S_PER_WHEEL = 0.03
+
+
+def full_s_per_car_revolution(speed_kmh: float) -> float:
+    """Estimated worker time [s] of one car-revolution of the wear loop at *speed_kmh*."""
+    return FULL_S_PER_CAR_REVOLUTION_AT_300 * (300.0 / speed_kmh)
 
 
 def estimate_cost_s(session: Session, body: ForecastIn, n_wheels: int) -> tuple[float, str]:
@@ -103,10 +117,12 @@ def estimate_cost_s(session: Session, body: ForecastIn, n_wheels: int) -> tuple[
     defaults = WearLoopConfig()  # what the job's loop runs when the request leaves them out
     iterations = body.iterations or defaults.n_iterations
     revolutions = body.revolutions or defaults.revolutions
-    cost = n_cars * iterations * (revolutions + 1) * FULL_S_PER_CAR_REVOLUTION
+    speed = body.speed_kmh or defaults.speed_kmh  # a full job runs at one speed (_validate)
+    per = full_s_per_car_revolution(speed)
+    cost = n_cars * iterations * (revolutions + 1) * per
     how = (
         f"{n_cars} cars × {iterations} iterations × ({revolutions:g} + 1 run-in) revolutions × "
-        f"{FULL_S_PER_CAR_REVOLUTION} s"
+        f"{per:.3g} s per car-revolution at {speed:g} km/h"
     )
     return cost, how
 

@@ -400,16 +400,21 @@ def test_a_cancelled_job_cancels_its_waiting_tasks(app, settings, fleet, monkeyp
 def test_a_job_costing_more_than_the_limit_is_refused_with_its_estimate(
     app, client, auth, fleet, monkeypatch
 ):
-    monkeypatch.setattr(app.state.runner, "submit", lambda job_id: None)  # never run a 7 h job
-    # the tester's job: 200 iterations × 30 revolutions × 8 cars (about 7 h)
-    body = {"trainset": TRAINSET, "mode": "full", "speed_kmh": 300, "iterations": 200,
+    monkeypatch.setattr(app.state.runner, "submit", lambda job_id: None)  # never run one
+    # the tester's job, 200 iterations × 30 revolutions × 8 cars, at the lowest speed:
+    # 8 × 200 × (30 + 1) × 0.025 s × 300 / 30 = 12 400 s
+    body = {"trainset": TRAINSET, "mode": "full", "speed_kmh": 30, "iterations": 200,
             "revolutions": 30}  # fmt: skip
     e = _field(client.post(JOBS, json=body, headers=auth("planner")), 422, "iterations")
-    # 8 × 200 × (30 + 1) × 0.5 s = 24 800 s
-    assert "24,800 s" in e["problem"] and "8 cars × 200 iterations" in e["problem"]
+    assert "12,400 s" in e["problem"] and "8 cars × 200 iterations" in e["problem"]
+    assert "0.25 s per car-revolution at 30 km/h" in e["problem"]
     assert "7,200 s" in e["problem"] and "WHEELPOLY_MAX_JOB_COST_S" in e["problem"]
     with app.state.sessionmaker() as s:
         assert s.scalar(select(func.count()).select_from(ForecastJob)) == 0
+    # at 300 km/h the same loop is a tenth of the time steps: 8 × 200 × 31 × 0.025 s = 1 240 s
+    # (benchmarks/job_cost.py medians 0.025-0.031 s per car-revolution there): accepted
+    r = client.post(JOBS, json=body | {"speed_kmh": 300}, headers=auth("planner"))
+    assert r.status_code == 202 and r.json()["step"]["estimated_cost_s"] == 1240.0
 
 
 def test_a_caller_with_too_many_active_jobs_gets_429_others_keep_going(

@@ -42,13 +42,13 @@ def _status(factory, jid: int) -> str:
         return s.get(ForecastJob, jid).status
 
 
-FULL_CAR = {"trainset": TRAINSET, "mode": "full", "speed_kmh": 300.0}  # 8 cars × 50 × 11 × 0.5 s
+FULL_CAR = {"trainset": TRAINSET, "mode": "full", "speed_kmh": 300.0}  # 8 × 50 × 11 × 0.025 s
 
 
 def test_full_cost_estimate_counts_the_loop_defaults(app, settings):
     """A full job that leaves iterations and revolutions out runs WearLoopConfig's defaults
     (50 iterations of 10 worn revolutions + 1 run-in): the estimate counts the same,
-    8 cars × 50 × 11 × 0.5 s = 2 200 s."""
+    8 cars × 50 × 11 × 0.025 s = 110 s at 300 km/h."""
     from app.schemas.forecasts import ForecastIn
     from app.services.forecast_jobs import estimate_cost_s
 
@@ -56,7 +56,21 @@ def test_full_cost_estimate_counts_the_loop_defaults(app, settings):
     load_fleet(factory, settings)
     with factory() as s:
         cost, how = estimate_cost_s(s, ForecastIn(**FULL_CAR), 64)
-    assert cost == 8 * 50 * 11 * 0.5 and "(10 + 1 run-in)" in how
+    assert cost == pytest.approx(110.0, rel=1e-12) and "(10 + 1 run-in)" in how
+    assert "0.025 s per car-revolution at 300 km/h" in how
+
+
+@pytest.mark.parametrize(
+    ("speed", "per_revolution"),
+    [(300.0, 0.025), (150.0, 0.05), (100.0, 0.075), (30.0, 0.25)],
+)
+def test_full_cost_per_revolution_grows_as_the_speed_falls(speed, per_revolution):
+    """The engine's time step is fixed, so a revolution at 30 km/h takes 10× the steps of one
+    at 300 km/h: 0.025 s × 300 / v (benchmarks/job_cost.py: medians 0.025-0.031, 0.064-0.093
+    and 0.21-0.28 s at 300, 100 and 30 km/h; one 0.5 s at every speed before)."""
+    from app.services.forecast_jobs import full_s_per_car_revolution
+
+    assert full_s_per_car_revolution(speed) == pytest.approx(per_revolution, rel=1e-12)
 
 
 def test_lane_follows_the_cost_estimate(app, settings):
@@ -66,9 +80,9 @@ def test_lane_follows_the_cost_estimate(app, settings):
     keys = load_fleet(factory, settings)
     one = _job(factory, {"wheels": keys[:1], "speed_kmh": 300.0}, 1)  # 1 × 0.03 s
     trainset = _job(factory, {"trainset": TRAINSET, "speed_kmh": 300.0}, 64)  # 1.92 s
-    full = _job(factory, FULL_CAR, 64)  # 3 200 s
-    # 1 car × 2 iterations × (3 + 1) revolutions × 0.5 s = 4 s
-    short_full = _job(factory, {"wheels": keys[:2], "mode": "full", "speed_kmh": 300.0,
+    full = _job(factory, FULL_CAR, 64)  # 110 s
+    # 1 car × 2 iterations × (3 + 1) revolutions × 0.25 s at 30 km/h = 2 s
+    short_full = _job(factory, {"wheels": keys[:2], "mode": "full", "speed_kmh": 30.0,
                                 "iterations": 2, "revolutions": 3}, 2)  # fmt: skip
     broken = _job(factory, {"speed_kmh": "fast"}, 1)  # no longer reads as a request
     cases = [(one, SMALL), (trainset, SMALL), (full, LARGE), (short_full, SMALL), (broken, LARGE)]
@@ -77,14 +91,14 @@ def test_lane_follows_the_cost_estimate(app, settings):
         factory, task=lambda *a: None, settings=settings.model_copy(update={"small_job_cost_s": 0})
     )
     tight = InlineRunner(
-        factory, task=lambda *a: None, settings=settings.model_copy(update={"small_job_cost_s": 4})
+        factory, task=lambda *a: None, settings=settings.model_copy(update={"small_job_cost_s": 2})
     )
     try:
         with factory() as s:
             assert [runner.lane(s, jid) for jid, _ in cases] == [lane for _, lane in cases]
             assert {off.lane(s, jid) for jid, _ in cases} == {LARGE}  # 0 turns the lane off
-            assert tight.lane(s, short_full) == SMALL  # at most the limit: 4 s ≤ 4 s
-            assert tight.lane(s, trainset) == SMALL
+            assert tight.lane(s, short_full) == SMALL  # at most the limit: 2 s ≤ 2 s
+            assert tight.lane(s, trainset) == SMALL  # 1.92 s ≤ 2 s
             assert tight.lane(s, full) == LARGE
     finally:
         for r in (runner, off, tight):
@@ -144,7 +158,8 @@ def test_a_one_wheel_forecast_is_not_queued_behind_a_full_job(app, settings, mon
     runner = InlineRunner(factory, settings=s, workers=2)
     car1 = [k for k in keys if k.startswith(f"{TRAINSET}/1/")]
     try:
-        big = _job(factory, {"wheels": car1, "mode": "full", "speed_kmh": 300.0}, len(car1))
+        # one car's default loop at 30 km/h: 50 × 11 × 0.25 s = 137.5 s, the large lane
+        big = _job(factory, {"wheels": car1, "mode": "full", "speed_kmh": 30.0}, len(car1))
         runner.submit(big)
         _wait(in_car.is_set, "the full job's car task to start")
         small = _job(factory, {"wheels": keys[-1:], "speed_kmh": 300.0}, 1)
