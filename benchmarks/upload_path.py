@@ -63,6 +63,7 @@ def _parts():
         (storage, "refresh_forecast", "    forecast refresh (all below)"),
         (forecasts, "load_inputs", "      inputs (profiles, band amplitudes)"),
         (forecasts.repo, "trainset_forecast_rows", "      trainset's forecast rows query"),
+        (forecasts, "growth_rates", "      growth rates (a radius not seen yet: ~6 ms)"),
         (forecasts, "own_fit", "      own fit"),
         (forecasts, "stored_fleet", "      trainset's stored fits and records"),
         (forecasts, "fleet_prior_for", "      fleet prior"),
