@@ -46,7 +46,10 @@ def _start(db_url: str, port: int, tmp_path) -> subprocess.Popen:
            "--host", "127.0.0.1", "--port", str(port), "--log-level", "warning"]  # fmt: skip
     proc = subprocess.Popen(cmd, env=env, cwd=ROOT, stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE)  # fmt: skip
-    deadline = time.monotonic() + 60
+    # the start-up imports everything request threads need and warms the figures up
+    # (app.core.preload): ~10 s on a quiet machine, over 60 s on a loaded 2-core one (a
+    # clean-clone CI run beside other work failed here); the test is about kill -9, not speed
+    deadline = time.monotonic() + 240
     while time.monotonic() < deadline:
         if proc.poll() is not None:
             raise AssertionError(proc.stderr.read().decode()[-2000:])
@@ -56,7 +59,7 @@ def _start(db_url: str, port: int, tmp_path) -> subprocess.Popen:
         except httpx.HTTPError:
             time.sleep(0.2)
     proc.kill()
-    raise AssertionError("server did not start within 60 s")
+    raise AssertionError("server did not start within 240 s")
 
 
 def _clean(engine) -> None:
