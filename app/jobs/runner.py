@@ -17,11 +17,17 @@ the *small* lane — its own coordinator threads and, in process, its own task t
 (``small_job_workers``); on Dask its tasks carry a higher scheduler priority
 (:data:`SMALL_JOB_PRIORITY`). A one-wheel job then starts at once even while the large lane
 is busy with another caller's full-mode job for hours; the large lane is FIFO as before.
+Inside the small lane the in-process task threads take the cheapest job's tasks first
+(:class:`PriorityThreadExecutor`): a one-wheel job does not wait for every task of a
+2 000-wheel screening or a one-car full loop that are small jobs too (a running task is not
+pre-empted).
 """
 
 from __future__ import annotations
 
+import itertools
 import logging
+import queue
 import threading
 import weakref
 from collections.abc import Callable
@@ -86,6 +92,64 @@ class ThreadExecutor:
 
     def shutdown(self) -> None:
         self._pool.shutdown(wait=True, cancel_futures=True)
+
+
+class PriorityThreadExecutor(ThreadExecutor):
+    """Tasks in *workers* threads that take the highest ``priority`` first (FIFO among
+    equals): the small lane's executor, where each job submits with the priority of its cost
+    (:meth:`InlineRunner._run`), so a one-wheel job's tasks overtake those of a larger small
+    job still waiting (a :class:`concurrent.futures.ThreadPoolExecutor` runs them FIFO)."""
+
+    prioritised = True
+
+    def __init__(self, workers: int):
+        self._queue: queue.PriorityQueue = queue.PriorityQueue()
+        self._seq = itertools.count()
+        self._threads = [
+            threading.Thread(target=self._work, name=f"wheelpoly-small-task_{i}", daemon=True)
+            for i in range(workers)
+        ]
+        for t in self._threads:
+            t.start()
+
+    def submit(self, fn, *args, priority: int = 0):
+        f: Future = Future()
+        self._queue.put((-int(priority), next(self._seq), f, fn, args))
+        return f
+
+    def _work(self) -> None:
+        while True:
+            _, _, f, fn, args = self._queue.get()
+            if f is None:  # shutdown
+                return
+            if not f.set_running_or_notify_cancel():  # cancelled while waiting
+                continue
+            try:
+                result = fn(*args)
+            except BaseException as exc:  # the future carries it, as a pool's would
+                f.set_exception(exc)
+            else:
+                f.set_result(result)
+
+    def shutdown(self) -> None:
+        """Cancel the tasks still waiting, let the running ones end, stop the threads."""
+        while True:
+            try:
+                _, _, f, _, _ = self._queue.get_nowait()
+            except queue.Empty:
+                break
+            if f is not None:
+                f.cancel()
+        for _ in self._threads:
+            self._queue.put((float("inf"), next(self._seq), None, None, None))
+        for t in self._threads:
+            t.join()
+
+
+def job_priority(cost_s: float | None) -> int:
+    """The small lane's task priority of a job estimated at *cost_s*: the cheaper, the
+    higher (milliseconds, negated)."""
+    return 0 if cost_s is None else -round(cost_s * 1000)
 
 
 class PriorityView:
@@ -169,7 +233,7 @@ class InlineRunner:
         return ThreadExecutor(self.settings.forecast_workers)
 
     def _make_small_executor(self):
-        return ThreadExecutor(self.settings.small_job_workers)
+        return PriorityThreadExecutor(self.settings.small_job_workers)
 
     def use_executor(self, executor, small_executor=None) -> None:
         """Run both lanes' tasks on *executor* (and *small_executor* for the small lane when
@@ -185,31 +249,34 @@ class InlineRunner:
     def lane(self, session: Session, job_id: int) -> str:
         """:data:`SMALL` when job *job_id*'s estimated cost is at most
         ``settings.small_job_cost_s``, else :data:`LARGE` (also when it cannot be estimated)."""
+        return self._lane_and_cost(session, job_id)[0]
+
+    def _lane_and_cost(self, session: Session, job_id: int) -> tuple[str, float | None]:
         from app.services.forecast_jobs import stored_job_cost_s
 
         limit = self.settings.small_job_cost_s
         job = session.get(ForecastJob, job_id)
         if job is None or limit <= 0:
-            return LARGE
+            return LARGE, None
         cost = stored_job_cost_s(session, job)
-        return SMALL if cost is not None and cost <= limit else LARGE
+        return (SMALL if cost is not None and cost <= limit else LARGE), cost
 
     def submit(self, job_id: int) -> None:
         with self._factory() as session:
             repo.mark_runner(session, job_id, self.name)
             session.commit()
-            lane = self.lane(session, job_id)
+            lane, cost = self._lane_and_cost(session, job_id)
             session.rollback()
         self.lanes[job_id] = lane
         pool = self._small_pool if lane == SMALL else self._pool
-        self.futures[job_id] = pool.submit(self._run, job_id, lane)
+        self.futures[job_id] = pool.submit(self._run, job_id, lane, cost)
 
     def readiness(self) -> str | None:
         """None when the runner can take work, else the reason (``/readyz``)."""
         check = getattr(self._executor, "readiness", None)
         return None if check is None else check()
 
-    def _run(self, job_id: int, lane: str = LARGE) -> None:
+    def _run(self, job_id: int, lane: str = LARGE, cost_s: float | None = None) -> None:
         from app.jobs.tasks import OWNER, claim
 
         try:
@@ -219,7 +286,14 @@ class InlineRunner:
                 return
             if not claim(self._factory, job_id):
                 return  # cancelled, finished or taken by another process
-            (self._small_task if lane == SMALL else self._task)(job_id, self._factory)
+            task = self._task
+            if lane == SMALL:
+                task = self._small_task
+                if getattr(self._small_executor, "prioritised", False):
+                    # the cheaper job's tasks first inside the lane
+                    view = PriorityView(self._small_executor, job_priority(cost_s))
+                    task = make_forecast_task(self.settings, view)
+            task(job_id, self._factory)
         except ExecutorUnavailable as exc:  # lost during the job: back to the queue
             self._report_unavailable(str(exc))
             from app.db.session import writing

@@ -252,3 +252,45 @@ def test_dask_runs_the_small_lane_first(settings):
         got = [order.get(timeout=WAIT_S) for _ in range(6)]
         assert got.index("small") <= 2, got  # before three of the five (FIFO: after all)
         assert sorted(g for g in got if g != "small") == [f"large{i}" for i in range(5)]
+
+
+def test_a_one_wheel_job_overtakes_the_tasks_of_a_larger_small_job(app, settings, monkeypatch):
+    """Inside the small lane the cheaper job's tasks go first: a one-wheel job submitted while
+    a trainset screening (16 bogie tasks, here 0.25 s each) holds the lane's task thread has
+    its forecast run after a few of them, not after all 16 (FIFO before: and a 2 000-wheel
+    screening, or a one-car full loop of up to a minute, is a small job too). The task
+    running is not pre-empted."""
+    import app.jobs.tasks as tasks
+    from app.jobs.runner import InlineRunner
+
+    factory = app.state.sessionmaker
+    keys = load_fleet(factory, settings)
+    real = tasks.forecast_group
+    started = threading.Event()
+    order: list[int] = []  # wheels per forecast task, in the order the thread ran them
+
+    def slow_group(payload, *args, **kwargs):
+        order.append(len(payload))
+        if len(payload) > 1:  # a bogie of the trainset job (the one-wheel job's has one)
+            started.set()
+            time.sleep(0.25)
+        return real(payload, *args, **kwargs)
+
+    monkeypatch.setattr(tasks, "forecast_group", slow_group)
+    runner = InlineRunner(factory, settings=settings, workers=2)
+    try:
+        big = _job(factory, {"trainset": TRAINSET, "speed_kmh": 300.0}, 64)  # 1.92 s
+        runner.submit(big)
+        _wait(started.is_set, "the trainset job's first forecast task")
+        small = _job(factory, {"wheels": keys[-1:], "speed_kmh": 300.0}, 1)  # 0.03 s
+        runner.submit(small)
+        assert (runner.lanes[big], runner.lanes[small]) == ("small", "small")
+        runner.futures[small].result(timeout=WAIT_S)
+        runner.futures[big].result(timeout=WAIT_S)
+        assert (_status(factory, small), _status(factory, big)) == ("succeeded", "succeeded")
+        assert sorted(order) == [1] + [4] * 16
+        # its records task and then its forecast each wait for the one task running (FIFO:
+        # after all 16); the slack is for a loaded machine's coordinator threads
+        assert order.index(1) < 10, order
+    finally:
+        runner.shutdown()
