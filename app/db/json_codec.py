@@ -8,6 +8,10 @@ the standard library's speed on these 30 kB documents of floats) and the engines
 The text parses to the same values (floats in their shortest round-trip form); documents must
 hold no non-finite floats (the forecast documents are cleaned of them: orjson writes them as
 ``null``).
+
+Reads go through :func:`loads` (orjson, the standard library for what orjson refuses): the
+stored profile analyses (≈ 9 kB each) the forecast refresh reads for a wheel's band amplitudes,
+the forecast and health documents, the own fits.
 """
 
 from __future__ import annotations
@@ -17,7 +21,7 @@ from typing import Any
 
 import orjson
 
-__all__ = ["Encoded", "dumps", "encode"]
+__all__ = ["Encoded", "dumps", "encode", "loads"]
 
 
 class Encoded:
@@ -49,3 +53,25 @@ def dumps(obj: Any) -> str:
     if type(obj) is Encoded:
         return obj.text
     return json.dumps(obj)
+
+
+#: digits → "1", everything else → " " (:func:`loads` looks for 19 digits in a row: an integer
+#: orjson may read as a float, beyond 64 bits, or a float's leading zeros and digits — then the
+#: standard library reads the text: slower, the same values). A C pass, ≈ 10 µs for 9 kB.
+_DIGITS = bytes(0x31 if 0x30 <= i <= 0x39 else 0x20 for i in range(256))
+_LONG_RUN = b"1" * 19
+
+
+def loads(text: str | bytes) -> Any:
+    """The engines' JSON deserializer: orjson (≈ 3–5× the standard library's speed on the
+    stored documents), the standard library for what orjson refuses or reads otherwise —
+    ``NaN``/``Infinity`` literals (``json.dumps`` writes them: rows stored by it before),
+    lone surrogates, and any text with 19 digits in a row (orjson reads integers beyond 64
+    bits as floats) — so every text reads as the same values as ``json.loads`` gives."""
+    raw = text.encode(errors="surrogatepass") if type(text) is str else bytes(text)
+    if _LONG_RUN not in raw.translate(_DIGITS):
+        try:
+            return orjson.loads(text)
+        except orjson.JSONDecodeError:
+            pass
+    return json.loads(text)

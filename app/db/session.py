@@ -38,6 +38,7 @@ def make_engine(url: str, **kwargs) -> Engine:
     u = make_url(url)
     # documents encoded once (app.db.json_codec.Encoded) are written as they are
     kwargs.setdefault("json_serializer", json_codec.dumps)
+    kwargs.setdefault("json_deserializer", json_codec.loads)
     if u.get_backend_name() == "sqlite":
         if u.database in (None, "", ":memory:"):
             raise ValueError("in-memory SQLite is per connection: use a file")

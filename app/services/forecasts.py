@@ -510,7 +510,8 @@ def stored_fleet(session: Session, trainsets, *, rows=None) -> list[tuple[int, A
     (*rows*: ``(wheel id, own-fit text, …)`` of the trainsets, when the caller has read them:
     ``repo.trainset_forecast_rows``.)"""
     import hashlib
-    import json
+
+    from app.db import json_codec
 
     if rows is None:
         rows = repo.stored_own_fit_texts(session, trainsets)
@@ -529,7 +530,7 @@ def stored_fleet(session: Session, trainsets, *, rows=None) -> list[tuple[int, A
             else:
                 _OWN_CACHE.move_to_end(key)
                 out.append((wid, *hit))
-    parsed = [(i, key, _parsed_own_fit(json.loads(text))) for i, key, text in todo]
+    parsed = [(i, key, _parsed_own_fit(json_codec.loads(text))) for i, key, text in todo]
     with _own_lock:
         for i, key, value in parsed:
             out[i] = (out[i][0], *value)
