@@ -208,7 +208,7 @@ class Settings(BaseSettings):
         gt=0,
         description="Largest estimated worker time of one forecast job [s]: a POST above it "
         "is a 422 with the estimate (full mode: cars × iterations × (revolutions + 1) × "
-        "0.025 s × 300 km/h / speed; screening: wheels × 0.03 s).",
+        "0.025 s × 300 km/h / speed; screening: wheels × 0.02 s).",
     )
     small_job_cost_s: float = Field(
         60.0,

@@ -19,7 +19,7 @@ the *small* lane — its own coordinator threads and, in process, its own task t
 is busy with another caller's full-mode job for hours; the large lane is FIFO as before.
 Inside the small lane the in-process task threads take the cheapest job's tasks first
 (:class:`PriorityThreadExecutor`): a one-wheel job does not wait for every task of a
-2 000-wheel screening or a one-car full loop that are small jobs too (a running task is not
+3 000-wheel screening or a one-car full loop that are small jobs too (a running task is not
 pre-empted).
 """
 

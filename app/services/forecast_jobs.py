@@ -93,10 +93,11 @@ def _check_engine_range(body: ForecastIn, settings: Settings | None) -> None:
 #: every speed: 16–20× the CPU at 300 km/h, 2× at 30 (the forecast note's 0.5 s per default
 #: *iteration* read as per revolution).
 FULL_S_PER_CAR_REVOLUTION_AT_300 = 0.025
-#: Estimated worker time of one screening forecast per wheel [s], coordinator included
-#: (measured 14–17 ms at 64 wheels; ≈ 20 ms per wheel at 1 024 wheels, where the fleet
-#: pooling has grown: docs/decisions/fleet.md; the limits it sets bite at ≥ 2 000 wheels).
-SCREENING_S_PER_WHEEL = 0.03
+#: Estimated worker time of one screening forecast per wheel [s], coordinator included:
+#: measured 12–17 ms (medians) at 64 wheels by ``benchmarks/job_cost.py``, ≈ 15–18 ms at
+#: 64 000 wheels (the fleet's pooled records grow with it; docs/decisions/fleet.md). Was
+#: 0.03 s, ×2.5 the 64-wheel CPU once the forecast tasks were cut.
+SCREENING_S_PER_WHEEL = 0.02
 
 
 def full_s_per_car_revolution(speed_kmh: float) -> float:

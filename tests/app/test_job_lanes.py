@@ -73,13 +73,24 @@ def test_full_cost_per_revolution_grows_as_the_speed_falls(speed, per_revolution
     assert full_s_per_car_revolution(speed) == pytest.approx(per_revolution, rel=1e-12)
 
 
+def test_screening_cost_estimate_per_wheel():
+    """0.02 s per wheel (benchmarks/job_cost.py: medians 12-17 ms at 64 wheels; was 0.03 s)."""
+    from app.schemas.forecasts import ForecastIn
+    from app.services.forecast_jobs import estimate_cost_s
+
+    body = ForecastIn(trainset=TRAINSET, speed_kmh=300.0)
+    cost, how = estimate_cost_s(None, body, 64)  # a screening estimate reads no database
+    assert cost == pytest.approx(1.28, rel=1e-12) and how == "64 wheels × 0.02 s"
+    assert estimate_cost_s(None, body, 3000)[0] == pytest.approx(60.0)  # the small lane's edge
+
+
 def test_lane_follows_the_cost_estimate(app, settings):
     from app.jobs.runner import LARGE, SMALL, InlineRunner
 
     factory = app.state.sessionmaker
     keys = load_fleet(factory, settings)
-    one = _job(factory, {"wheels": keys[:1], "speed_kmh": 300.0}, 1)  # 1 × 0.03 s
-    trainset = _job(factory, {"trainset": TRAINSET, "speed_kmh": 300.0}, 64)  # 1.92 s
+    one = _job(factory, {"wheels": keys[:1], "speed_kmh": 300.0}, 1)  # 1 × 0.02 s
+    trainset = _job(factory, {"trainset": TRAINSET, "speed_kmh": 300.0}, 64)  # 1.28 s
     full = _job(factory, FULL_CAR, 64)  # 110 s
     # 1 car × 2 iterations × (3 + 1) revolutions × 0.25 s at 30 km/h = 2 s
     short_full = _job(factory, {"wheels": keys[:2], "mode": "full", "speed_kmh": 30.0,
@@ -98,7 +109,7 @@ def test_lane_follows_the_cost_estimate(app, settings):
             assert [runner.lane(s, jid) for jid, _ in cases] == [lane for _, lane in cases]
             assert {off.lane(s, jid) for jid, _ in cases} == {LARGE}  # 0 turns the lane off
             assert tight.lane(s, short_full) == SMALL  # at most the limit: 2 s ≤ 2 s
-            assert tight.lane(s, trainset) == SMALL  # 1.92 s ≤ 2 s
+            assert tight.lane(s, trainset) == SMALL  # 1.28 s ≤ 2 s
             assert tight.lane(s, full) == LARGE
     finally:
         for r in (runner, off, tight):
@@ -257,7 +268,7 @@ def test_dask_runs_the_small_lane_first(settings):
 def test_a_one_wheel_job_overtakes_the_tasks_of_a_larger_small_job(app, settings, monkeypatch):
     """Inside the small lane the cheaper job's tasks go first: a one-wheel job submitted while
     a trainset screening (16 bogie tasks, here 0.25 s each) holds the lane's task thread has
-    its forecast run after a few of them, not after all 16 (FIFO before: and a 2 000-wheel
+    its forecast run after a few of them, not after all 16 (FIFO before: and a 3 000-wheel
     screening, or a one-car full loop of up to a minute, is a small job too). The task
     running is not pre-empted."""
     import app.jobs.tasks as tasks
@@ -279,10 +290,10 @@ def test_a_one_wheel_job_overtakes_the_tasks_of_a_larger_small_job(app, settings
     monkeypatch.setattr(tasks, "forecast_group", slow_group)
     runner = InlineRunner(factory, settings=settings, workers=2)
     try:
-        big = _job(factory, {"trainset": TRAINSET, "speed_kmh": 300.0}, 64)  # 1.92 s
+        big = _job(factory, {"trainset": TRAINSET, "speed_kmh": 300.0}, 64)  # 1.28 s
         runner.submit(big)
         _wait(started.is_set, "the trainset job's first forecast task")
-        small = _job(factory, {"wheels": keys[-1:], "speed_kmh": 300.0}, 1)  # 0.03 s
+        small = _job(factory, {"wheels": keys[-1:], "speed_kmh": 300.0}, 1)  # 0.02 s
         runner.submit(small)
         assert (runner.lanes[big], runner.lanes[small]) == ("small", "small")
         runner.futures[small].result(timeout=WAIT_S)
