@@ -232,20 +232,26 @@ def fleet_jobs(url: str, tmp: Path, n_trainsets: int, dask_workers=(1, 2)) -> di
     return out
 
 
-class _TimedInline:
-    """Runs each task at once in the coordinator's thread and times it (the coordinator's
-    own cost is then the job's time minus the tasks')."""
+class TimedInline:
+    """An executor that runs each task at once in the coordinator's thread and times it (the
+    coordinator's own cost is then the job's time minus the tasks'); with *capture* (a list)
+    it also records each task's ``(name, args)``. Used by ``fleet_tasks.py`` and
+    ``job_cost.py`` too."""
 
     local = True
 
-    def __init__(self):
+    def __init__(self, capture: list | None = None):
         self.wall_s = 0.0
         self.cpu_s = 0.0
         self.cpu_by_task: dict[str, float] = {}
+        self.capture = capture
 
     def submit(self, fn, *args):
         from concurrent.futures import Future
 
+        name = getattr(fn, "__name__", "task")
+        if self.capture is not None:
+            self.capture.append((name, args))
         f: Future = Future()
         t0, c0 = time.perf_counter(), time.thread_time()
         try:
@@ -255,13 +261,19 @@ class _TimedInline:
         self.wall_s += time.perf_counter() - t0
         cpu = time.thread_time() - c0
         self.cpu_s += cpu
-        name = getattr(fn, "__name__", "task")
         self.cpu_by_task[name] = self.cpu_by_task.get(name, 0.0) + cpu
         return f
 
     @staticmethod
     def as_completed(futures, timeout):
-        return iter(futures)
+        return iter(list(futures))
+
+    @staticmethod
+    def running(futures):
+        return []
+
+    def shutdown(self):
+        pass
 
 
 def fleet_job(url: str, tmp: Path, dask_workers=(1, 2)) -> dict:
@@ -312,7 +324,7 @@ def fleet_job(url: str, tmp: Path, dask_workers=(1, 2)) -> dict:
     run(ThreadExecutor(1))  # warm: the growth-rate table, imports, caches
     fsvc.resolve_start, fsvc.compute = t_resolve, t_compute
     try:
-        ex = _TimedInline()
+        ex = TimedInline()
         wall, cpu, n = run(ex)
     finally:
         fsvc.resolve_start, fsvc.compute = resolve, compute
@@ -513,7 +525,9 @@ def one_fleet(n: int, args) -> dict:
               f"{fj['analysis_cpu_ms']:.1f} + forecast {fj['forecast_cpu_ms']:.1f} + held-out "
               f"records {fj['records_cpu_ms']:.1f} (+ rest); 64 000 wheels on two cores "
               f">= {64_000 * (fj['task_cpu_ms'] + fj['coord_cpu_ms']) / 2e3 / 60:.1f} min "
-              f"of CPU each; wall 2 threads {fj['threads2_s']:.1f} s"
+              f"of CPU each (a lower bound: the database, the scheduler and the results' "
+              f"transfer share the cores; the Dask walls below are the measurement); wall 2 "
+              f"threads {fj['threads2_s']:.1f} s"
               + "".join(f", Dask {k} {fj[f'dask{k}_s']:.1f} s" for k in dask)
               + f"  [{load()}]", flush=True)  # fmt: skip
         if args.no_server:

@@ -39,8 +39,6 @@ HERE = Path(__file__).resolve().parent
 def capture(out: Path, n_trainsets: int) -> None:
     sys.path.insert(0, str(HERE))
     sys.path.insert(0, str(HERE.parent))
-    from concurrent.futures import Future
-
     import fleet_scale as fs
 
     from app.core.config import Settings
@@ -56,28 +54,12 @@ def capture(out: Path, n_trainsets: int) -> None:
     factory = make_sessionmaker(make_engine(url))
     tasks = []
 
-    class Capture:
-        local = True
-
-        def submit(self, fn, *args):
-            tasks.append((fn.__name__, args))
-            f: Future = Future()
-            try:
-                f.set_result(fn(*args))
-            except Exception as exc:
-                f.set_exception(exc)
-            return f
-
-        @staticmethod
-        def as_completed(futures, timeout):
-            return iter(futures)
-
     with factory() as session:
         job = ForecastJob(request={"fleet": True, "speed_kmh": 300.0, "adopt": True})
         session.add(job)
         session.commit()
         jid = job.id
-    assert run_forecast_job(jid, factory, s, Capture()) == "succeeded"
+    assert run_forecast_job(jid, factory, s, fs.TimedInline(capture=tasks)) == "succeeded"
     with open(out, "wb") as f:
         pickle.dump(tasks, f)
     print(f"captured {len(tasks)} tasks of a {64 * n_trainsets}-wheel fleet job: {out}")

@@ -39,37 +39,13 @@ import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(HERE.parent))
 
 
-class InProcess:
-    """An executor that runs each task at once in this thread (its CPU is this process's)."""
-
-    local = True
-
-    def submit(self, fn, *args):
-        from concurrent.futures import Future
-
-        f: Future = Future()
-        try:
-            f.set_result(fn(*args))
-        except Exception as exc:
-            f.set_exception(exc)
-        return f
-
-    @staticmethod
-    def as_completed(futures, timeout):
-        return iter(list(futures))
-
-    @staticmethod
-    def running(futures):
-        return []
-
-    def shutdown(self):
-        pass
-
-
 def _run(factory, settings, request: dict, n_wheels: int) -> tuple[float, str]:
+    from fleet_scale import TimedInline  # each task at once in this thread
+
     from app.db.models import ForecastJob
     from app.jobs.tasks import run_forecast_job
 
@@ -79,7 +55,7 @@ def _run(factory, settings, request: dict, n_wheels: int) -> tuple[float, str]:
         s.commit()
         jid = job.id
     c0 = time.process_time()
-    status = run_forecast_job(jid, factory, settings, InProcess())
+    status = run_forecast_job(jid, factory, settings, TimedInline())
     return time.process_time() - c0, str(status)
 
 
