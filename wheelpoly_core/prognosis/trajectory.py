@@ -156,13 +156,7 @@ class LevelModel:
 
     def offsets(self, d_km: np.ndarray, which: str) -> np.ndarray:
         """Level change [dB] of every order at distances d (P,) → (P, J)."""
-        d = np.asarray(d_km, dtype=float)[:, None] / 1e3
-        mid = self.rate * d
-        if which == "mid":
-            return mid
-        if which == "high":
-            return mid + np.sqrt((self.up * d) ** 2 + self.noise**2)
-        return mid - np.sqrt((self.down * d) ** 2 + self.noise**2)
+        return self.offsets_all(d_km, (which,))[which]
 
     def offsets_all(self, d_km: np.ndarray, whiches=SCENARIOS) -> dict[str, np.ndarray]:
         """{which: :meth:`offsets` (d, which)} of the scenarios *whiches*, the central curve
@@ -220,21 +214,8 @@ class MixtureLevelModel:
         return hit
 
     def offsets(self, d_km: np.ndarray, which: str) -> np.ndarray:
-        d = np.asarray(d_km, dtype=float)
-        out = self.base.offsets(d, which)
-        mix, spread2 = self._mix(d)
-        b = self.band_idx
-        if which == "mid":
-            out[:, b] = mix
-            return out
-        if self.conformal is not None:
-            hw = self.conformal.half_width(d)[:, None]
-        else:
-            ends = self.base.up if which == "high" else self.base.down
-            mult = np.multiply.outer(d / 1e3, ends[b]) ** 2 * self.physics_weight
-            hw = np.sqrt(mult + spread2 + self.base.noise[b] ** 2)
-        out[:, b] = mix + hw if which == "high" else mix - hw
-        return out
+        """Level change [dB] of every order at distances d (P,) → (P, J) of one scenario."""
+        return self.offsets_all(d_km, (which,))[which]
 
     def offsets_all(self, d_km: np.ndarray, whiches=SCENARIOS) -> dict[str, np.ndarray]:
         """{which: :meth:`offsets` (d, which)} of the scenarios *whiches*: the mixture, the
