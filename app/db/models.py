@@ -132,6 +132,9 @@ class Profile(Base):
     samples_uri: Mapped[str | None] = mapped_column(String(300))
     device_metadata: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
     analysis: Mapped[dict[str, Any]] = mapped_column(JSON)
+    #: every order's amplitude [µm] of ``analysis`` as little-endian float64 (orders 1…N, NaN
+    #: where missing; ``app.db.order_amplitudes``); NULL: read ``analysis`` (0009)
+    order_amplitudes_um: Mapped[bytes | None] = mapped_column(LargeBinary, deferred=True)
     verdicts: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
     # key figures
     dominant_order: Mapped[int | None] = mapped_column(Integer)

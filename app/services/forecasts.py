@@ -4,9 +4,10 @@ fleet, the forecast itself (pure, runs anywhere), and the latest forecast per wh
 Flow (docs/decisions/forecast_jobs.md):
 
 - :func:`load_inputs` reads what a forecast of a wheel needs (its profiles since the latest
-  re-profiling: mileages and band-order amplitudes from the stored analyses, cached per
-  profile, and the latest profile's analysis for the starting spectrum — the upload's fresh
-  one, else re-analysed from its stored samples) into a picklable
+  re-profiling: mileages and band-order amplitudes from the profiles' stored order
+  amplitudes (``order_amplitudes_um``; the analysis JSON, cached per profile, only where
+  that column is NULL), and the latest profile's analysis for the starting spectrum — the
+  upload's fresh one, else re-analysed from its stored samples) into a picklable
   :class:`WheelInputs` — no session or ORM object leaves this module's callers;
 - :func:`own_fit` fits the wheel's growth multiplier (``prognosis.calibration.fit_wheel``, ≥ 3
   profiles), :func:`fleet_prior_for` pools the stored own fits of the wheel's trainset
@@ -40,6 +41,7 @@ import numpy as np
 from sqlalchemy.orm import Session, load_only
 
 from app.core.config import Settings
+from app.db import order_amplitudes
 from app.db import repositories as repo
 from app.db.base import utcnow
 from app.db.models import Profile, Wheel, WheelForecast
@@ -202,32 +204,49 @@ def _band_amplitudes(analysis: dict, band: tuple[int, int]) -> np.ndarray | None
 
 
 #: The profile columns a forecast reads (the verdicts and device metadata JSON are not
-#: parsed; the samples are loaded only when the latest profile must be re-analysed).
+#: parsed; the samples are loaded only when the latest profile must be re-analysed; the
+#: band amplitudes come from ``order_amplitudes_um``, the analysis JSON only where it is NULL).
 _PROFILE_COLUMNS = (
     load_only(
         Profile.id, Profile.wheel_id, Profile.measured_at, Profile.mileage_km, Profile.radius_m,
         Profile.spacing_mm, Profile.content_hash, Profile.samples_uri, Profile.band_max_level_db,
-        Profile.band_max_order, Profile.oor_mm,
+        Profile.band_max_order, Profile.oor_mm, Profile.order_amplitudes_um,
     ),
 )  # fmt: skip
 
-#: Band-order amplitudes of stored profiles by (profile id, content hash, band): a profile's
-#: analysis is written once with its samples and never updated, so this process-level cache
-#: spares parsing every profile's analysis JSON on each refresh of its wheel.
+#: Band-order amplitudes of stored profiles whose ``order_amplitudes_um`` is NULL (written by
+#: an older release) by (profile id, content hash, band): a profile's analysis is written once
+#: with its samples and never updated, so this process-level cache spares parsing such a
+#: profile's analysis JSON on each refresh of its wheel.
 _BAND_CACHE: OrderedDict[tuple, np.ndarray | None] = OrderedDict()
 _BAND_CACHE_SIZE = 65_536
 _band_lock = threading.Lock()
+_UNLOADED = object()
 
 
 def _cached_band_amplitudes(
     session: Session, profiles: list[Profile], band: tuple[int, int]
 ) -> dict[int, np.ndarray | None]:
-    """Profile id → band amplitudes [µm] (None when an order is missing), from the cache, an
-    analysis already loaded in the session, or one query of the missing analyses."""
+    """Profile id → band amplitudes [µm] (None when an order is missing): from the profile's
+    ``order_amplitudes_um`` column (loaded with the profile, else one query of that column for
+    the profiles that did not load it); where the column is NULL, from the cache, an analysis
+    already loaded in the session, or one query of the missing analyses (parsed)."""
     out: dict[int, np.ndarray | None] = {}
+    use_column = 1 <= band[0] <= band[1]  # (settings ensure it; else only the JSON can say)
+    blobs = {p.id: p.__dict__.get("order_amplitudes_um", _UNLOADED) for p in profiles}
+    if use_column:
+        if unloaded := [pid for pid, b in blobs.items() if b is _UNLOADED]:
+            blobs |= repo.order_amplitudes_of_profiles(session, unloaded)
+    rest: list[Profile] = []
+    for p in profiles:
+        b = blobs.get(p.id)
+        if use_column and b is not None and b is not _UNLOADED:
+            out[p.id] = order_amplitudes.band(b, band)
+        else:
+            rest.append(p)
     missing: dict[int, tuple] = {}
     with _band_lock:
-        for p in profiles:
+        for p in rest:
             key = (p.id, p.content_hash, band)
             if key in _BAND_CACHE:
                 _BAND_CACHE.move_to_end(key)

@@ -46,7 +46,7 @@ def load_fleet(factory, settings) -> list[str]:
         }
         for side in src:
             for p in src[side]:
-                _ = p.samples  # load the deferred column before copying
+                _ = p.samples, p.order_amplitudes_um  # load the deferred columns before copying
         for car in range(1, 9):
             for axle in range(1, 5):
                 for side in ("L", "R"):
@@ -66,6 +66,7 @@ def load_fleet(factory, settings) -> list[str]:
                                 n_samples=p.n_samples, radius_m=p.radius_m, content_hash=h,
                                 samples=p.samples, samples_uri=p.samples_uri,
                                 analysis=p.analysis, verdicts=p.verdicts,
+                                order_amplitudes_um=p.order_amplitudes_um,
                                 band_max_level_db=p.band_max_level_db,
                                 band_max_order=p.band_max_order, oor_mm=p.oor_mm,
                             )

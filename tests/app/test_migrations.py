@@ -110,3 +110,85 @@ def test_utc_roundtrip(app):
                     created_at=datetime(2026, 1, 1)))  # fmt: skip
         with pytest.raises(Exception, match="naive"):
             s.commit()
+
+
+def test_0009_backfills_the_order_amplitudes_parsing_gives(empty_url, tmp_path):
+    """Profiles stored at 0008 (real uploads and odd analyses) get, from 0009's backfill, the
+    column the service writes, whose bands read as their JSON; again in batches of 2."""
+    from datetime import UTC, datetime
+
+    from alembic import command
+    from sqlalchemy import select, update
+
+    from app.core.config import Settings
+    from app.db import order_amplitudes as oa
+    from app.db.migrate import alembic_config
+    from app.db.models import Profile
+    from app.db.session import make_sessionmaker
+    from app.services.ingest import UploadMeta, ingest_profile
+    from tests.app.helpers import profile_csv
+    from tests.app.test_order_amplitudes import (
+        NOT_REPRESENTED,
+        ODD,
+        _bands,
+        _json_reading,
+        _migration,
+        _same,
+    )
+
+    upgrade(empty_url)
+    engine = make_engine(empty_url)
+    factory = make_sessionmaker(engine)
+    s = Settings(database_url=empty_url, data_dir=tmp_path / "data", forecast_on_upload=False)
+    docs = ODD | NOT_REPRESENTED
+    if engine.dialect.name == "postgresql":  # its json type refuses NaN (never stored)
+        docs = {k: v for k, v in docs.items() if k != "nan, inf"}
+    try:
+        for i in range(3):
+            with factory() as session:
+                meta = UploadMeta("QM-1", 1, 1, "L", datetime(2026, 11, 1 + i, tzinfo=UTC),
+                                  1_000.0 * i)  # fmt: skip
+                ingest_profile(session, s, data=profile_csv(20, 5.0 + i, seed=i), meta=meta)
+        with factory() as session:
+            p0 = session.scalars(select(Profile)).first()
+            for i, doc in enumerate(docs.values()):
+                session.add(Profile(wheel_id=p0.wheel_id, measured_at=p0.measured_at,
+                                    mileage_km=5_000.0 + i, source_format="csv", spacing_mm=1.0,
+                                    n_samples=1, radius_m=0.43, content_hash=f"odd{i}",
+                                    analysis=doc))  # fmt: skip
+            session.commit()
+        cfg = alembic_config(empty_url)
+        command.downgrade(cfg, "0008_no_alarm_reach")
+        cols = {c["name"] for c in inspect(engine).get_columns("profile")}
+        assert "order_amplitudes_um" not in cols
+        upgrade(empty_url)
+        assert current_revision(engine) == head_revision()
+
+        def stored():
+            with factory() as session:
+                rows = session.execute(
+                    select(Profile.id, Profile.analysis, Profile.order_amplitudes_um).order_by(
+                        Profile.id
+                    )
+                ).all()
+            return [(i, a, None if b is None else bytes(b)) for i, a, b in rows]
+
+        first = stored()
+        assert len(first) == 3 + len(docs)
+        n_null = 0
+        for _, doc, blob in first:
+            assert blob == oa.encode(doc)  # what the upload path writes
+            n_null += blob is None
+            if blob is not None:
+                for band in [*_bands(8), (10, 30), (1, 40), (35, 45)]:
+                    assert _same(oa.band(blob, band), _json_reading(doc, band)), (doc, band)
+        assert n_null == len(NOT_REPRESENTED)
+        with factory() as session:
+            session.execute(update(Profile).values(order_amplitudes_um=None))
+            session.commit()
+        with engine.begin() as conn:
+            assert _migration().backfill(conn, batch=2) == len(first)
+            assert _migration().backfill(conn, batch=2) == n_null  # only the NULL ones again
+        assert stored() == first
+    finally:
+        engine.dispose()

@@ -18,6 +18,7 @@ __all__ = [
     "get_profile_by_hash",
     "latest_profile",
     "list_profiles",
+    "order_amplitudes_of_profiles",
     "profile_blobs",
     "profile_samples",
     "profiles_by_ids",
@@ -83,6 +84,20 @@ def analyses_of_profiles(session: Session, profile_ids) -> list[tuple[int, dict 
         out += session.execute(
             select(Profile.id, Profile.analysis).where(Profile.id.in_(chunk))
         ).all()
+    return out
+
+
+def order_amplitudes_of_profiles(session: Session, profile_ids) -> dict[int, bytes | None]:
+    """Profile id → its ``order_amplitudes_um`` column (None: NULL, read the analysis) of the
+    given profiles (one query of plain columns per 2 000)."""
+    from app.db.repositories.wheels import _chunks
+
+    out: dict[int, bytes | None] = {}
+    for chunk in _chunks(sorted(profile_ids)):
+        rows = session.execute(
+            select(Profile.id, Profile.order_amplitudes_um).where(Profile.id.in_(chunk))
+        )
+        out.update({int(i): None if b is None else bytes(b) for i, b in rows})
     return out
 
 

@@ -20,6 +20,7 @@ from sqlalchemy.orm.attributes import set_committed_value
 
 from app.core.config import Settings
 from app.core.errors import TYPE_BASE, Problem, field_error
+from app.db import order_amplitudes
 from app.db import repositories as repo
 from app.db import samples as codec
 from app.db.json_codec import Encoded
@@ -139,6 +140,7 @@ def profile_fields(
         device_metadata=jsonable(profile.metadata)
         | ({"override_metadata": True} if meta.override_metadata else {}),
         analysis=column,
+        order_amplitudes_um=order_amplitudes.encode(a),  # from the JSON's values, as read
         verdicts=assessment.verdicts_dict(),
         dominant_order=a.get("dominant_order"),
         peak_to_peak_um=_finite_or_none(a.get("peak_to_peak_um")),
