@@ -1,13 +1,15 @@
 """The upload-time forecast refresh's shortcuts (issue 10, benchmark: upload latency) give the
 forecast of the plain path: the upload's fresh analysis instead of re-analysing the stored
-samples, and the cached band amplitudes instead of the stored analysis JSON."""
+samples, and the stored order amplitudes (or the cached band amplitudes) instead of the
+stored analysis JSON."""
 
 from __future__ import annotations
 
 import pytest
+from sqlalchemy import update
 
 from app.db import repositories as repo
-from app.db.models import Wheel
+from app.db.models import Profile, Wheel
 from app.services import forecasts as fsvc
 from app.services.shape_choice import candidate_shapes
 from tests.app.helpers import form, profile_csv
@@ -40,22 +42,27 @@ def test_refresh_without_shortcuts_stores_the_same_forecast(app, client, auth, m
     assert len(calls) == 3  # one analysis per upload: the forecast reused it
     fast = _stored(app)  # made at upload time from the fresh analysis and the cache
     assert fast["km_to_alarm"] is not None and fast["calibration"]["source"] == "wheel"
-    fsvc._BAND_CACHE.clear()
-    with app.state.sessionmaker() as session:
-        wheel = session.query(Wheel).one()
-        latest = repo.latest_profile(session, wheel.id)
-        # no latest_analysis: the stored samples are re-analysed; empty cache: the JSON read
-        assert fsvc.refresh_forecast(session, wheel, app.state.settings, latest=latest)
-        session.commit()
-    assert len(calls) == 4
-    plain = _stored(app)
-    assert plain["profile_id"] == fast["profile_id"]
-    for key in ("km_to_alarm", "recommended_reprofiling_km"):
-        assert plain[key] == pytest.approx(fast[key], rel=1e-12), key
-    assert plain["limiting_threshold"] == fast["limiting_threshold"]
-    assert plain["thresholds"] == fast["thresholds"]
-    assert plain["trajectory"] == fast["trajectory"]
-    assert len(fsvc._BAND_CACHE) == 3  # refilled from the stored analyses
+    for column in (True, False):
+        fsvc._BAND_CACHE.clear()
+        with app.state.sessionmaker() as session:
+            if not column:  # rows of a release before 0009: the analysis JSON is read
+                session.execute(update(Profile).values(order_amplitudes_um=None))
+            wheel = session.query(Wheel).one()
+            latest = repo.latest_profile(session, wheel.id)
+            # no latest_analysis: the stored samples are re-analysed; empty cache: the
+            # stored order amplitudes read (or the JSON where they are NULL)
+            assert fsvc.refresh_forecast(session, wheel, app.state.settings, latest=latest)
+            session.commit()
+        assert len(calls) == 4 + (not column)
+        plain = _stored(app)
+        assert plain["profile_id"] == fast["profile_id"]
+        for key in ("km_to_alarm", "recommended_reprofiling_km"):
+            assert plain[key] == pytest.approx(fast[key], rel=1e-12), key
+        assert plain["limiting_threshold"] == fast["limiting_threshold"]
+        assert plain["thresholds"] == fast["thresholds"]
+        assert plain["trajectory"] == fast["trajectory"]
+        # the column needs no cache; the JSON's readings are cached
+        assert len(fsvc._BAND_CACHE) == (0 if column else 3)
 
 
 def _old_refresh_doc(session, wheel, s):
