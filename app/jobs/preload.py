@@ -1,7 +1,8 @@
 """Dask worker preload (``dask worker ADDRESS --preload app.jobs.preload``, or ``wheelpoly
-worker``): imports the forecast code and runs one small forecast, and one short wear-loop
-iteration so the engine's numba kernels are compiled (or loaded from ``NUMBA_CACHE_DIR``)
-before the first ``full`` task; ``WHEELPOLY_WORKER_WARM_ENGINE=0`` skips the latter."""
+worker``): imports the forecast code and runs one small forecast (which compiles, or loads
+from ``NUMBA_CACHE_DIR``, the numba kernel of the forecast's OOR extremes), and one short
+wear-loop iteration so the engine's numba kernels are compiled (or loaded) before the first
+``full`` task; ``WHEELPOLY_WORKER_WARM_ENGINE=0`` skips the latter."""
 
 from __future__ import annotations
 

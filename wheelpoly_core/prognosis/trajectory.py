@@ -8,7 +8,8 @@ distance and the predicted profile's out-of-round value.
 - :func:`oor_function`: the predicted profile's peak-to-peak [mm] at distances d, i.e. the
   latest profile with each order's complex amplitude scaled by 10^(ΔL_n(d)/20)
   (p(θ, d) = p₀(θ) + Σ_n (f_n(d) − 1)·c_n(θ), c_n the order-n part of p₀: the same numbers as
-  the inverse DFT of the scaled spectrum, one matrix product per call).
+  the inverse DFT of the scaled spectrum; its extremes by the compiled kernel of
+  :mod:`._oor_kernel`, which evaluates only the angles that may hold them).
 - :class:`Trajectory`: the predicted levels, band maximum and OOR on the forecast's grid.
 """
 
@@ -250,7 +251,7 @@ _MATMUL_CHUNK_MNK = 262_144
 
 def _unthreaded_matmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a @ b for (P, J) @ (J, M), in column blocks of at most :data:`_MATMUL_CHUNK_MNK`
-    multiply-adds each (the same sums; each block is one single-threaded BLAS call)."""
+    multiply-adds each (each block is one single-threaded BLAS call)."""
     p, j = a.shape
     m = b.shape[1]
     if p * j * m <= _MATMUL_CHUNK_MNK:
@@ -271,11 +272,8 @@ def _unthreaded_matmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 _MAX_OOR_ANGLES = 4096
 #: Orders of :func:`oor_basis`'s recurrence between two direct evaluations of e^{inθ}.
 _OOR_RESEED = 16
-#: Most predicted samples (points × tracks × angles) held at once by :func:`oor_function`.
-_OOR_BLOCK_VALUES = 1 << 17
 
 
-@dataclass(frozen=True)
 class OorBasis:
     """The pieces of a start profile that every scenario's predicted profile is built from.
 
@@ -283,17 +281,55 @@ class OorBasis:
     1 … J as (J, T·N') rows, c_n(θ) = (2/N)·|X_n|·cos(nθ + arg X_n) (n < N/2), so that
     p(θ, d) = p₀(θ) + Σ_n (f_n(d) − 1)·c_n(θ) — the inverse DFT of the scaled spectrum.
     One per forecast: the scenarios share it (three copies were the largest allocation of
-    an upload: 40 orders × 4 096 angles × 8 B = 1.3 MB each).
+    an upload: 40 orders × 4 096 angles × 8 B = 1.3 MB each). Made by :func:`oor_basis`,
+    the basis is filled where :func:`oor_of_offsets` needs it (``basis`` fills the rest);
+    given whole (``OorBasis(p0, basis, n_tracks, n_kept)``), it is used as it is.
     """
 
-    p0: np.ndarray
-    basis: np.ndarray
-    n_tracks: int
-    n_kept: int
+    __slots__ = ("_basis", "_lazy", "n_kept", "n_tracks", "p0")
+
+    def __init__(self, p0, basis, n_tracks, n_kept, lazy=None):
+        self.p0, self._basis, self.n_tracks, self.n_kept = p0, basis, n_tracks, n_kept
+        self._lazy = lazy  # (done, theta, xr, xi, segments) of _oor_kernel; None: whole
+
+    @property
+    def basis(self) -> np.ndarray:
+        """The whole (J, T·N') basis (the columns not yet made filled first)."""
+        if self._lazy is not None:
+            from wheelpoly_core.prognosis._oor_kernel import fill_columns
+
+            done, theta, xr, xi, segs = self._lazy
+            cols = np.flatnonzero(np.repeat(done == 0, np.diff(np.append(segs[5], theta.size))))
+            fill_columns(self._basis, cols, theta, xr, xi, _OOR_RESEED, False, self._basis)
+            done[:] = 1
+        return self._basis
+
+    def kernel_args(self) -> tuple:
+        """(the centres' basis and derivative rows side by side (J, 2·T·n_seg), then the
+        arguments of :func:`._oor_kernel.peak_to_peak` after the factors and q)."""
+        if self._lazy is None:  # given whole: one segment per track, always evaluated
+            j, t, n = self._basis.shape[0], self.n_tracks, self.n_kept
+            z = np.zeros((j, t))
+            segs = _segments(self.p0, self._basis, t, n, np.array([0]), np.array([n]),
+                             np.array([n // 2]),
+                             np.zeros((j, t)), z, 0.0)  # fmt: skip
+            return (segs[0], self._basis, np.ones(1, np.uint8), np.zeros(n), z, z, _OOR_RESEED,
+                    *segs[1:])  # fmt: skip
+        done, theta, xr, xi, segs = self._lazy
+        return (segs[0], self._basis, done, theta, xr, xi, _OOR_RESEED, *segs[1:])
 
 
 def oor_basis(start: StartProfile) -> OorBasis:
-    """:class:`OorBasis` of *start* (angles kept: every ``ceil(N / _MAX_OOR_ANGLES)``-th)."""
+    """:class:`OorBasis` of *start* (angles kept: every ``ceil(N / _MAX_OOR_ANGLES)``-th).
+
+    c_n(θ) = Re((2/N) X_n e^{inθ}) = (2/N)|X_n| cos(nθ + arg X_n), the factors e^{inθ} by
+    the recurrence e^{i(n+1)θ} = e^{inθ}·e^{iθ}, re-seeded by cos and sin of (n+1)θ every
+    :data:`_OOR_RESEED` orders (one complex product per value instead of a cosine; equal to
+    the cosines of nθ + φ_n to ≈ 1e-14 of the largest |c_n|, the rounding of nθ itself);
+    made column by column where the kernel of :func:`oor_of_offsets` needs them.
+    """
+    from wheelpoly_core.prognosis._oor_kernel import fill_columns
+
     n_max = int(start.order[-1])
     x0 = start.track_spectra
     n_full = start.n_angles
@@ -301,21 +337,43 @@ def oor_basis(start: StartProfile) -> OorBasis:
     p0 = np.fft.irfft(x0, n=n_full, axis=-1)[:, ::stride]  # (T, N')
     theta = 2.0 * np.pi * np.arange(0, n_full, stride) / n_full  # (N',)
     xs = (2.0 / n_full) * x0[:, 1 : n_max + 1].T  # (J, T): (2/N) X_n
-    # c_n(θ) = Re((2/N) X_n e^{inθ}) = (2/N)|X_n| cos(nθ + arg X_n), the rows e^{inθ} by the
-    # recurrence e^{i(n+1)θ} = e^{inθ}·e^{iθ}, re-seeded by np.exp every _OOR_RESEED orders
-    # (one complex product per value instead of a cosine: 2.5–4× faster; equal to the
-    # cosines of nθ + φ_n to ≈ 1e-14 of the largest |c_n|, the rounding of nθ itself)
-    basis = np.empty((n_max, x0.shape[0], theta.size))
-    e1 = np.exp(1j * theta)
-    e = e1
-    for n in range(n_max):
-        if n % _OOR_RESEED == 0:
-            e = e1 if n == 0 else np.exp(1j * ((n + 1) * theta))
-        else:
-            e = e * e1
-        np.multiply.outer(xs[n].real, e.real, out=basis[n])
-        basis[n] -= np.multiply.outer(xs[n].imag, e.imag)
-    return OorBasis(p0.reshape(-1), basis.reshape(n_max, -1), x0.shape[0], p0.shape[-1])
+    n_tracks, n_kept = x0.shape[0], theta.size
+    xr, xi = np.ascontiguousarray(xs.real), np.ascontiguousarray(xs.imag)
+    starts = np.arange(0, n_kept, _OOR_SEGMENT)
+    ends = np.minimum(starts + _OOR_SEGMENT, n_kept)
+    centres = starts + (ends - starts) // 2
+    basis = np.empty((n_max, n_tracks * n_kept))
+    deriv = np.empty((n_max, n_tracks * centres.size))  # θ-derivative at the centres
+    fill_columns(basis, centres, theta, xr, xi, _OOR_RESEED, True, deriv)
+    p0f = np.ascontiguousarray(p0.reshape(-1))
+    segs = _segments(p0f, basis, n_tracks, n_kept, starts, ends, centres, deriv, np.abs(xs),
+                     2.0 * np.pi * stride / n_full)  # fmt: skip
+    done = np.zeros(starts.size, np.uint8)
+    return OorBasis(p0f, basis, n_tracks, n_kept, (done, theta, xr, xi, segs))
+
+
+#: Kept angles per segment of :mod:`._oor_kernel` (each segment's centre is evaluated, the
+#: others only where the segment may hold the profile's maximum or minimum; 8 was the
+#: fastest of 4–24 on the demo fleet's forecasts).
+_OOR_SEGMENT = 8
+
+
+def _segments(p0, basis, n_tracks, n_kept, starts, ends, centres, deriv, amp, dtheta):
+    """:func:`._oor_kernel.peak_to_peak`'s arguments from p₀ on: the segments (local angles),
+    the basis at their centres (filled there) beside its derivative, their half-widths,
+    p₀'s extremes per segment and track, the orders' amplitudes a_n (J, T), a_n·n², their
+    largest per track and max |p₀|."""
+    st = (np.arange(n_tracks) * n_kept)[:, None] + starts
+    half = np.maximum(centres - starts, ends - 1 - centres) * dtheta
+    order2 = (np.arange(1, amp.shape[0] + 1) ** 2.0)[:, None]
+    bc = basis[:, ((np.arange(n_tracks) * n_kept)[:, None] + centres).reshape(-1)]
+    return (
+        np.hstack([bc, deriv]), p0, n_tracks, starts.size, centres, starts, ends, half,
+        0.5 * half**2,
+        np.maximum.reduceat(p0, st.reshape(-1)), np.minimum.reduceat(p0, st.reshape(-1)),
+        np.ascontiguousarray(amp), np.ascontiguousarray(amp * order2), amp.max(axis=0),
+        float(np.abs(p0).max()),
+    )  # fmt: skip
 
 
 def oor_of_offsets(ob: OorBasis, level0: np.ndarray, offsets: np.ndarray) -> np.ndarray:
@@ -325,23 +383,21 @@ def oor_of_offsets(ob: OorBasis, level0: np.ndarray, offsets: np.ndarray) -> np.
     same whatever rows are asked together (a forecast's crossing searches ask their probes
     of every scenario in one call)."""
     # the predicted profile of each track: p(θ, d) = p₀(θ) + Σ_n (f_n(d) − 1)·c_n(θ) (see
-    # OorBasis): the same numbers as the inverse DFT of the scaled spectrum, 2–4× faster
-    basis_jm, p0_flat, n_tracks, n = ob.basis, ob.p0, ob.n_tracks, ob.n_kept
-    # points evaluated in blocks of at most _OOR_BLOCK_VALUES predicted samples: the
-    # (P, T·N) predicted profiles never exist whole (101 trajectory points × 4 096 angles
-    # were 3.3 MB per track, the largest allocation of an upload)
-    block = max(1, _OOR_BLOCK_VALUES // max(1, basis_jm.shape[1]))
+    # OorBasis): the same numbers as the inverse DFT of the scaled spectrum; its extremes
+    # by the compiled kernel of ._oor_kernel, which evaluates only the angles that may hold
+    # them (the sum over n in order at each: the peak-to-peak of the profile at every
+    # angle exactly; ≤ 1e-15 relative from the matrix product's before, decision in
+    # docs/decisions/fleet.md "The tasks' CPU, cut a third time")
+    from wheelpoly_core.prognosis._oor_kernel import peak_to_peak
+
     # levels capped at MAX_LEVEL_DB (no overflow for absurd extrapolations)
     off = np.minimum(offsets, MAX_LEVEL_DB - level0)
-    fac = 10.0 ** (off / 20.0) - 1.0  # (P, J)
-    out = np.empty(fac.shape[0])
-    for i in range(0, fac.shape[0], block):
-        fb = fac[i : i + block]
-        p = _unthreaded_matmul(fb, basis_jm)
-        p += p0_flat
-        p = p.reshape(fb.shape[0], n_tracks, n)
-        out[i : i + block] = (p.max(axis=-1) - p.min(axis=-1)).max(axis=-1) / 1e3
-    return out
+    fac = np.ascontiguousarray(10.0 ** (off / 20.0) - 1.0, dtype=float)  # (P, J)
+    if fac.shape[0] == 0:
+        return np.empty(0)
+    args = ob.kernel_args()
+    qd = _unthreaded_matmul(fac, args[0])  # q and q' at the segments' centres (bounds only)
+    return peak_to_peak(fac, qd, *args[1:]) / 1e3
 
 
 _LevelModel = LevelModel

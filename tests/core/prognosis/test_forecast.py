@@ -372,13 +372,13 @@ def test_the_oor_grid_values_are_computed_once_per_scenario_and_unchanged(monkey
 
     n_points = 41
     grid_products = []
-    real_matmul = trajectory._unthreaded_matmul
+    real_of_offsets = trajectory.oor_of_offsets
 
-    def counting(a, b):
-        grid_products.append(a.shape[0] == n_points)
-        return real_matmul(a, b)
+    def counting(ob, level0, offsets):
+        grid_products.append(offsets.shape[0] == n_points)
+        return real_of_offsets(ob, level0, offsets)
 
-    monkeypatch.setattr(trajectory, "_unthreaded_matmul", counting)
+    monkeypatch.setattr(trajectory, "oor_of_offsets", counting)
     real_oor = fmod.oor_function
     cals = (calibration(), calibration(low=1.2, high=1.9, noise_um=0.3, noise_db=0.4))
     for cal in cals:

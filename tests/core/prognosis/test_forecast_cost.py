@@ -3,7 +3,8 @@ every forecast of a seeded synthetic fleet (all growth families, all shapes, the
 crossing searched) and every held-out record equal, float for float, those of the
 formulation before the cuts, kept here as reference functions and patched back in; the OOR
 basis by a recurrence instead of cosines agrees to rounding (1e-12 relative over a whole
-forecast, tested separately)."""
+forecast, tested separately), and so do the OOR's extremes by the compiled kernel instead
+of the matrix product (the kernel itself exactly the profile at every angle)."""
 
 from __future__ import annotations
 
@@ -608,3 +609,157 @@ def test_shape_lines_side_by_side_equal_the_lines_one_by_one(j):
         assert new.keys() == old.keys() and len(new) == 5
         for s in new:
             assert np.array_equal(new[s](u), old[s](u), equal_nan=True), (s, d.size)
+
+
+# --- the OOR's extremes by the compiled kernel (cut a third time, 2026-12-21) -------------
+
+
+def _old_unthreaded_matmul(a, b, chunk=262_144):
+    """trajectory._unthreaded_matmul before the kernel: a @ b in column blocks of at most
+    *chunk* multiply-adds (each one single-threaded BLAS call)."""
+    p, j = a.shape
+    m = b.shape[1]
+    if p * j * m <= chunk:
+        return a @ b
+    cols = max(16, chunk // max(1, p * j))
+    out = np.empty((p, m), dtype=np.result_type(a, b))
+    for c in range(0, m, cols):
+        np.matmul(a, b[:, c : c + cols], out=out[:, c : c + cols])
+    return out
+
+
+def _old_oor_of_offsets(ob, level0, offsets):
+    """trajectory.oor_of_offsets before the kernel: every predicted sample by the matrix
+    product (blocks of ≤ 2¹⁷ samples), then max − min over the angles, max over the tracks."""
+    basis_jm, p0_flat, n_tracks, n = ob.basis, ob.p0, ob.n_tracks, ob.n_kept
+    block = max(1, (1 << 17) // max(1, basis_jm.shape[1]))
+    off = np.minimum(offsets, tr.MAX_LEVEL_DB - level0)
+    fac = 10.0 ** (off / 20.0) - 1.0
+    out = np.empty(fac.shape[0])
+    for i in range(0, fac.shape[0], block):
+        fb = fac[i : i + block]
+        p = _old_unthreaded_matmul(fb, basis_jm)
+        p += p0_flat
+        p = p.reshape(fb.shape[0], n_tracks, n)
+        out[i : i + block] = (p.max(axis=-1) - p.min(axis=-1)).max(axis=-1) / 1e3
+    return out
+
+
+def _every_angle_in_order(ob, level0, offsets):
+    """The kernel's formulation in numpy: every angle, the sum over the orders in order
+    (one rounding per product and per addition), then max − min and max over the tracks."""
+    off = np.minimum(offsets, tr.MAX_LEVEL_DB - level0)
+    fac = 10.0 ** (off / 20.0) - 1.0
+    basis = ob.basis
+    acc = np.zeros((fac.shape[0], basis.shape[1]))
+    for k in range(basis.shape[0]):
+        acc += fac[:, k : k + 1] * basis[k]
+    p = (acc + ob.p0).reshape(fac.shape[0], ob.n_tracks, ob.n_kept)
+    out = (p.max(axis=-1) - p.min(axis=-1)).max(axis=-1) / 1e3
+    out[~np.isfinite(fac).all(axis=1)] = np.nan
+    return out
+
+
+def _oor_cases():
+    """Starts and level offsets: one dominant order (its n lobes of equal height: the hard
+    case for skipping angles), a mixture, white spectra, 3 tracks, a long profile kept at
+    every 3rd angle; rows with no change (d = 0), large growth, levels at the 200 dB cap,
+    −∞ offsets (an order removed) and a NaN row."""
+    rng = np.random.default_rng(2026)
+    for t, n, j, kind in ((1, 2792, 40, "polygon"), (1, 2700, 40, "mixture"),
+                          (3, 2858, 40, "white"), (2, 9001, 60, "mixture"),
+                          (1, 2611, 40, "white")):  # fmt: skip
+        x = (rng.normal(size=(t, n // 2 + 1)) + 1j * rng.normal(size=(t, n // 2 + 1))) * 5.0
+        if kind == "polygon":
+            x[:, 20] *= 400.0
+        elif kind == "mixture":
+            x[:, 3:25] *= rng.uniform(1, 60, 22)
+        x[:, 0] = x[:, 0].real
+        start = tr.StartProfile(np.arange(1, j + 1), np.ones(j), np.zeros(j), x, n, 0.45)
+        level0 = rng.normal(60.0, 10.0, j)
+        offsets = np.concatenate([
+            np.zeros((1, j)),
+            rng.normal(0.0, 3.0, (6, j)),
+            np.linspace(0, 40, 8)[:, None] * rng.uniform(0, 1, j),
+            np.full((1, j), 500.0),  # capped at 200 dB
+        ])  # fmt: skip
+        offsets[3, 5] = -np.inf
+        yield start, level0, offsets
+
+
+def test_oor_kernel_is_the_profile_at_every_angle_and_the_product_to_rounding():
+    """The kernel skips the angles that cannot hold an extreme (bounded by the Taylor series
+    of the trigonometric sum): its peak-to-peak is the one of the profile evaluated at every
+    angle, bit for bit (numpy, the same sums in the same order), whatever rows are asked
+    together, on a basis made lazily or given whole; and the matrix product's before to
+    1e-13 relative (its sums are blocked differently: ≤ 1e-15 measured)."""
+    for start, level0, offsets in _oor_cases():
+        ob = tr.oor_basis(start)
+        got = tr.oor_of_offsets(ob, level0, offsets)
+        rows = np.concatenate([tr.oor_of_offsets(ob, level0, o[None]) for o in offsets])
+        whole = tr.OorBasis(ob.p0, ob.basis, ob.n_tracks, ob.n_kept)
+        ref = _every_angle_in_order(whole, level0, offsets)
+        assert np.array_equal(got, ref) and np.array_equal(rows, ref)
+        assert np.array_equal(tr.oor_of_offsets(whole, level0, offsets), ref)
+        old = _old_oor_of_offsets(whole, level0, offsets)
+        np.testing.assert_allclose(got, old, rtol=1e-13, atol=0)
+        bad = offsets.copy()
+        bad[0, 0] = np.nan
+        assert np.isnan(tr.oor_of_offsets(ob, level0, bad)[0])
+        assert np.isnan(_old_oor_of_offsets(whole, level0, bad)[0])
+
+
+def _numpy_basis(start):
+    """trajectory.oor_basis before the kernel: the recurrence in numpy (np.exp seeds every
+    16 orders, complex products), every angle at once."""
+    n_max, x0, n = int(start.order[-1]), start.track_spectra, start.n_angles
+    stride = -(-n // tr._MAX_OOR_ANGLES)
+    p0 = np.fft.irfft(x0, n=n, axis=-1)[:, ::stride]
+    theta = 2.0 * np.pi * np.arange(0, n, stride) / n
+    xs = (2.0 / n) * x0[:, 1 : n_max + 1].T
+    basis = np.empty((n_max, x0.shape[0], theta.size))
+    e1 = np.exp(1j * theta)
+    e = e1
+    for k in range(n_max):
+        e = (e1 if k == 0 else np.exp(1j * ((k + 1) * theta))) if k % 16 == 0 else e * e1
+        basis[k] = np.multiply.outer(xs[k].real, e.real) - np.multiply.outer(xs[k].imag, e.imag)
+    return tr.OorBasis(p0.reshape(-1), basis.reshape(n_max, -1), x0.shape[0], theta.size)
+
+
+def test_oor_basis_made_lazily_is_the_recurrence_at_every_angle():
+    """The kernel makes the basis only where it evaluates (the centres, then the segments it
+    cannot skip); filled whole, it is the recurrence's basis: equal to numpy's (np.exp seeds,
+    complex products) to 1e-15 of the largest |c_n| and to the cosines to 2e-13."""
+    for start, level0, offsets in _oor_cases():
+        ob = tr.oor_basis(start)
+        tr.oor_of_offsets(ob, level0, offsets)
+        done = ob._lazy[0]
+        assert 0 < done.sum() < done.size  # partly made
+        want = _numpy_basis(start).basis
+        scale = np.abs(want).max()
+        assert np.abs(ob.basis - want).max() <= 1e-15 * scale
+        assert np.abs(ob.basis - _old_oor_basis(start).basis).max() <= 2e-13 * scale
+
+
+def test_fleet_forecasts_with_the_product_before_agree_to_rounding(histories, monkeypatch):
+    """The whole forecast with the OOR by the matrix product and numpy's basis (as before the
+    kernel): every number within 1e-12 relative (the EN 15313 crossings, the OOR trajectory
+    and what is taken from them), the crossings within 1 m, every level equal."""
+    new = _fleet(histories, shapes=True)
+
+    with monkeypatch.context() as m:
+        m.setattr(tr, "oor_of_offsets", _old_oor_of_offsets)
+        m.setattr(fmod, "oor_of_offsets", _old_oor_of_offsets)
+        m.setattr(fmod, "oor_basis", _numpy_basis)
+        old = _fleet(histories, shapes=True)
+    crossed = 0
+    for key in new:
+        _same(_raw(new[key]), _raw(old[key]), key, rel=1e-12)
+        t_new, t_old = new[key].trajectory, old[key].trajectory
+        assert np.array_equal(t_new.level_db, t_old.level_db)
+        for a, b in zip(new[key].thresholds, old[key].thresholds, strict=True):
+            assert (a.distance_km is None) == (b.distance_km is None)
+            if a.distance_km is not None:
+                assert abs(a.distance_km - b.distance_km) <= 1e-3  # 1 m
+        crossed += new[key].thresholds[-1].distance_km is not None
+    assert crossed >= 3
