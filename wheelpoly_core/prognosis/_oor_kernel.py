@@ -36,45 +36,68 @@ import numpy as np
 
 
 @numba.njit(cache=True, nogil=True)
-def fill_columns(out, cols, theta, xr, xi, reseed, with_derivative, deriv):  # pragma: no cover
-    """Columns ``cols`` (local angle indices) of the basis into *out* (J, T·N'), track t's
-    column t·N' + j (and, with *with_derivative*, the θ-derivative −n·Im(x_n e^{inθ}) into
-    *deriv* (J, T·len(cols)), column t·len(cols) + i)."""
-    n_ord, n_tracks = xr.shape
-    n_kept = theta.size
-    n_cols = cols.size
-    for i in range(n_cols):
-        j = cols[i]
-        th = theta[j]
-        c1 = np.cos(th)
-        s1 = np.sin(th)
-        er = c1
-        ei = s1
-        for k in range(n_ord):
-            if k % reseed == 0:
-                if k == 0:
-                    er, ei = c1, s1
-                else:
-                    ph = (k + 1) * th
-                    er, ei = np.cos(ph), np.sin(ph)
+def _column(e_r, e_i, th, n_ord, reseed):  # pragma: no cover - compiled
+    """e^{inθ} for n = 1 … n_ord at one angle θ into *e_r*, *e_i* (the recurrence)."""
+    c1 = np.cos(th)
+    s1 = np.sin(th)
+    er = c1
+    ei = s1
+    for k in range(n_ord):
+        if k % reseed == 0:
+            if k == 0:
+                er, ei = c1, s1
             else:
-                er, ei = er * c1 - ei * s1, er * s1 + ei * c1
-            for t in range(n_tracks):
-                out[k, t * n_kept + j] = xr[k, t] * er - xi[k, t] * ei
-                if with_derivative:
-                    deriv[k, t * n_cols + i] = -(k + 1) * (xr[k, t] * ei + xi[k, t] * er)
+                ph = (k + 1) * th
+                er, ei = np.cos(ph), np.sin(ph)
+        else:
+            er, ei = er * c1 - ei * s1, er * s1 + ei * c1
+        e_r[k] = er
+        e_i[k] = ei
 
 
 @numba.njit(cache=True, nogil=True)
-def peak_to_peak(fac, qd, basis, done, theta, xr, xi, reseed, p0, n_tracks, n_seg, centres,
+def fill_segment(blocks, g, n_seg, starts, ends, theta, xr, xi, reseed):  # pragma: no cover
+    """Segment g of every track into *blocks* (T·n_seg, J, s): ``blocks[t·n_seg + g, n, i]``
+    = B_n at local angle ``starts[g] + i`` of track t."""
+    n_ord, n_tracks = xr.shape
+    e_r = np.empty(n_ord)
+    e_i = np.empty(n_ord)
+    for i in range(ends[g] - starts[g]):
+        _column(e_r, e_i, theta[starts[g] + i], n_ord, reseed)
+        for t in range(n_tracks):
+            for k in range(n_ord):
+                blocks[t * n_seg + g, k, i] = xr[k, t] * e_r[k] - xi[k, t] * e_i[k]
+
+
+@numba.njit(cache=True, nogil=True)
+def centre_rows(centres, theta, xr, xi, reseed):  # pragma: no cover - compiled
+    """(J, 2·T·G): B_n at the G centres of each track (column t·G + g), then its
+    θ-derivative −n·Im(x_n e^{inθ}) (column T·G + t·G + g)."""
+    n_ord, n_tracks = xr.shape
+    n_c = centres.size
+    out = np.empty((n_ord, 2 * n_tracks * n_c))
+    e_r = np.empty(n_ord)
+    e_i = np.empty(n_ord)
+    for g in range(n_c):
+        _column(e_r, e_i, theta[centres[g]], n_ord, reseed)
+        for t in range(n_tracks):
+            for k in range(n_ord):
+                out[k, t * n_c + g] = xr[k, t] * e_r[k] - xi[k, t] * e_i[k]
+                d = xr[k, t] * e_i[k] + xi[k, t] * e_r[k]
+                out[k, (n_tracks + t) * n_c + g] = -(k + 1) * d
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def peak_to_peak(fac, qd, blocks, done, theta, xr, xi, reseed, p0, n_tracks, n_seg, centres,
                  starts, ends, delta, half_d2, maxp0, minp0, amp, amp_n2, amp_max,
                  p0_scale):  # fmt: skip  # pragma: no cover - compiled
     """Largest peak-to-peak over the tracks (µm) of each row of *fac* (R, J); NaN for a row
     with a non-finite factor.  *qd* (R, 2·T·n_seg): q and q' at the segments' centres
-    (track t's at t·n_seg + g, then the derivatives; any product to ≈ 1e-13 relative: they
-    only bound, every extreme comes from a column evaluated here).  *basis* (J, T·N'): the
-    basis, column t·N' + j of track t, filled where ``done`` (per segment, all tracks) and
-    here where needed; *theta*, *xr*, *xi*, *reseed*: :func:`fill_columns`'s.  Segments
+    (:func:`centre_rows`' columns; any product to ≈ 1e-13 relative: they only bound, every
+    extreme comes from a sum evaluated here).  *blocks* (T·n_seg, J, s): the basis segment
+    by segment (:func:`fill_segment`), filled where ``done`` (per segment, all tracks) and
+    here where needed; *theta*, *xr*, *xi*, *reseed*: its inputs.  Segments
     g = 0 … n_seg − 1: local angles ``starts[g] … ends[g] − 1``, centre ``centres[g]``;
     *delta*/*half_d2*: each segment's half-width δ [rad] and δ²/2; *maxp0*/*minp0*
     (T·n_seg): p₀'s extremes per segment; *amp*, *amp_n2* (J, T): a_n and a_n·n²;
@@ -83,8 +106,7 @@ def peak_to_peak(fac, qd, basis, done, theta, xr, xi, reseed, p0, n_tracks, n_se
     n_kept = theta.size
     tg = n_tracks * n_seg
     out = np.empty(n_rows)
-    acc = np.empty(n_kept)
-    run = np.empty(n_seg, np.bool_)
+    acc = np.empty(blocks.shape[2])
     for r in range(n_rows):
         finite = True
         for k in range(n_ord):
@@ -117,40 +139,33 @@ def peak_to_peak(fac, qd, basis, done, theta, xr, xi, reseed, p0, n_tracks, n_se
                     thr_lo = v
             thr_hi -= margin
             thr_lo += margin
+            hi = -np.inf
+            lo = np.inf
             for g in range(n_seg):
                 gg = g0 + g
                 q = qd[r, gg]
                 slack = abs(qd[r, tg + gg]) * delta[g] + s2 * half_d2[g] + margin
-                run[g] = q + slack + maxp0[gg] >= thr_hi or q - slack + minp0[gg] <= thr_lo
-            hi = -np.inf
-            lo = np.inf
-            g = 0
-            while g < n_seg:
-                if not run[g]:
-                    g += 1
-                    continue
-                h = g
-                while h < n_seg and run[h]:
-                    if not done[h]:
-                        fill_columns(basis, np.arange(starts[h], ends[h]), theta, xr, xi,
-                                     reseed, False, basis)  # fmt: skip
-                        done[h] = 1
-                    h += 1
-                a0 = c0 + starts[g]
-                m = ends[h - 1] - starts[g]
+                if q + slack + maxp0[gg] < max(thr_hi, hi) and q - slack + minp0[gg] > min(
+                    thr_lo, lo
+                ):
+                    continue  # neither extreme can be in this segment
+                if not done[g]:
+                    fill_segment(blocks, g, n_seg, starts, ends, theta, xr, xi, reseed)
+                    done[g] = 1
+                m = ends[g] - starts[g]
                 for i in range(m):
                     acc[i] = 0.0
                 for k in range(n_ord):
                     f = fac[r, k]
                     for i in range(m):
-                        acc[i] += f * basis[k, a0 + i]
+                        acc[i] += f * blocks[gg, k, i]
+                a0 = c0 + starts[g]
                 for i in range(m):
                     v = acc[i] + p0[a0 + i]
                     if v > hi:
                         hi = v
                     if v < lo:
                         lo = v
-                g = h
             if hi - lo > worst:
                 worst = hi - lo
         out[r] = worst

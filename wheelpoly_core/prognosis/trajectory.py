@@ -282,41 +282,42 @@ class OorBasis:
     p(θ, d) = p₀(θ) + Σ_n (f_n(d) − 1)·c_n(θ) — the inverse DFT of the scaled spectrum.
     One per forecast: the scenarios share it (three copies were the largest allocation of
     an upload: 40 orders × 4 096 angles × 8 B = 1.3 MB each). Made by :func:`oor_basis`,
-    the basis is filled where :func:`oor_of_offsets` needs it (``basis`` fills the rest);
-    given whole (``OorBasis(p0, basis, n_tracks, n_kept)``), it is used as it is.
+    the basis is kept segment by segment and made where :func:`oor_of_offsets` needs it
+    (``basis`` makes the rest); given whole (``OorBasis(p0, basis, n_tracks, n_kept)``),
+    it is used as it is (every angle evaluated).
     """
 
-    __slots__ = ("_basis", "_lazy", "n_kept", "n_tracks", "p0")
+    __slots__ = ("_args", "n_kept", "n_tracks", "p0")
 
-    def __init__(self, p0, basis, n_tracks, n_kept, lazy=None):
-        self.p0, self._basis, self.n_tracks, self.n_kept = p0, basis, n_tracks, n_kept
-        self._lazy = lazy  # (done, theta, xr, xi, segments) of _oor_kernel; None: whole
+    def __init__(self, p0, basis, n_tracks, n_kept, args=None):
+        self.p0, self.n_tracks, self.n_kept = p0, n_tracks, n_kept
+        if args is None:  # given whole: one segment per track, always evaluated
+            j, t, n = basis.shape[0], n_tracks, n_kept
+            blocks = np.ascontiguousarray(basis.reshape(j, t, n).transpose(1, 0, 2))
+            z = np.zeros((j, t))
+            c = np.array([n // 2])
+            lazy = (blocks, np.ones(1, np.uint8), np.zeros(n), z, z, _OOR_RESEED)
+            bcd = np.hstack([basis[:, np.arange(t) * n + n // 2], z])
+            args = (bcd, *lazy, *_segments(p0, t, n, np.array([0]), np.array([n]), c, z, 0.0))
+        self._args = args
 
     @property
     def basis(self) -> np.ndarray:
-        """The whole (J, T·N') basis (the columns not yet made filled first)."""
-        if self._lazy is not None:
-            from wheelpoly_core.prognosis._oor_kernel import fill_columns
+        """The whole (J, T·N') basis (the segments not yet made made first)."""
+        from wheelpoly_core.prognosis._oor_kernel import fill_segment
 
-            done, theta, xr, xi, segs = self._lazy
-            cols = np.flatnonzero(np.repeat(done == 0, np.diff(np.append(segs[5], theta.size))))
-            fill_columns(self._basis, cols, theta, xr, xi, _OOR_RESEED, False, self._basis)
-            done[:] = 1
-        return self._basis
+        _, blocks, done, theta, xr, xi, reseed, _, t, g_n, _, starts, ends = self._args[:13]
+        for g in np.flatnonzero(done == 0):
+            fill_segment(blocks, g, g_n, starts, ends, theta, xr, xi, reseed)
+        done[:] = 1
+        j, s = blocks.shape[1], blocks.shape[2]
+        whole = blocks.reshape(t, g_n, j, s).transpose(2, 0, 1, 3).reshape(j, t, g_n * s)
+        return np.ascontiguousarray(whole[:, :, : self.n_kept]).reshape(j, -1)
 
     def kernel_args(self) -> tuple:
         """(the centres' basis and derivative rows side by side (J, 2·T·n_seg), then the
         arguments of :func:`._oor_kernel.peak_to_peak` after the factors and q)."""
-        if self._lazy is None:  # given whole: one segment per track, always evaluated
-            j, t, n = self._basis.shape[0], self.n_tracks, self.n_kept
-            z = np.zeros((j, t))
-            segs = _segments(self.p0, self._basis, t, n, np.array([0]), np.array([n]),
-                             np.array([n // 2]),
-                             np.zeros((j, t)), z, 0.0)  # fmt: skip
-            return (segs[0], self._basis, np.ones(1, np.uint8), np.zeros(n), z, z, _OOR_RESEED,
-                    *segs[1:])  # fmt: skip
-        done, theta, xr, xi, segs = self._lazy
-        return (segs[0], self._basis, done, theta, xr, xi, _OOR_RESEED, *segs[1:])
+        return self._args
 
 
 def oor_basis(start: StartProfile) -> OorBasis:
@@ -326,9 +327,9 @@ def oor_basis(start: StartProfile) -> OorBasis:
     the recurrence e^{i(n+1)θ} = e^{inθ}·e^{iθ}, re-seeded by cos and sin of (n+1)θ every
     :data:`_OOR_RESEED` orders (one complex product per value instead of a cosine; equal to
     the cosines of nθ + φ_n to ≈ 1e-14 of the largest |c_n|, the rounding of nθ itself);
-    made column by column where the kernel of :func:`oor_of_offsets` needs them.
+    made segment by segment where the kernel of :func:`oor_of_offsets` needs them.
     """
-    from wheelpoly_core.prognosis._oor_kernel import fill_columns
+    from wheelpoly_core.prognosis._oor_kernel import centre_rows
 
     n_max = int(start.order[-1])
     x0 = start.track_spectra
@@ -342,35 +343,31 @@ def oor_basis(start: StartProfile) -> OorBasis:
     starts = np.arange(0, n_kept, _OOR_SEGMENT)
     ends = np.minimum(starts + _OOR_SEGMENT, n_kept)
     centres = starts + (ends - starts) // 2
-    basis = np.empty((n_max, n_tracks * n_kept))
-    deriv = np.empty((n_max, n_tracks * centres.size))  # θ-derivative at the centres
-    fill_columns(basis, centres, theta, xr, xi, _OOR_RESEED, True, deriv)
     p0f = np.ascontiguousarray(p0.reshape(-1))
-    segs = _segments(p0f, basis, n_tracks, n_kept, starts, ends, centres, deriv, np.abs(xs),
-                     2.0 * np.pi * stride / n_full)  # fmt: skip
+    blocks = np.empty((n_tracks * starts.size, n_max, _OOR_SEGMENT))  # made where needed
     done = np.zeros(starts.size, np.uint8)
-    return OorBasis(p0f, basis, n_tracks, n_kept, (done, theta, xr, xi, segs))
+    lazy = (blocks, done, theta, xr, xi, _OOR_RESEED)
+    segs = _segments(p0f, n_tracks, n_kept, starts, ends, centres, np.abs(xs),
+                     2.0 * np.pi * stride / n_full)  # fmt: skip
+    args = (centre_rows(centres, theta, xr, xi, _OOR_RESEED), *lazy, *segs)
+    return OorBasis(p0f, None, n_tracks, n_kept, args)
 
 
-#: Kept angles per segment of :mod:`._oor_kernel` (each segment's centre is evaluated, the
-#: others only where the segment may hold the profile's maximum or minimum; 8 was the
-#: fastest of 4–24 on the demo fleet's forecasts).
+#: Kept angles per segment of :mod:`._oor_kernel` (each segment's centre bounds it; its
+#: angles are evaluated only where it may hold the profile's maximum or minimum).
 _OOR_SEGMENT = 8
 
 
-def _segments(p0, basis, n_tracks, n_kept, starts, ends, centres, deriv, amp, dtheta):
+def _segments(p0, n_tracks, n_kept, starts, ends, centres, amp, dtheta):
     """:func:`._oor_kernel.peak_to_peak`'s arguments from p₀ on: the segments (local angles),
-    the basis at their centres (filled there) beside its derivative, their half-widths,
-    p₀'s extremes per segment and track, the orders' amplitudes a_n (J, T), a_n·n², their
-    largest per track and max |p₀|."""
-    st = (np.arange(n_tracks) * n_kept)[:, None] + starts
+    their half-widths, p₀'s extremes per segment and track, the orders' amplitudes a_n
+    (J, T), a_n·n², their largest per track and max |p₀|."""
+    st = ((np.arange(n_tracks) * n_kept)[:, None] + starts).reshape(-1)
     half = np.maximum(centres - starts, ends - 1 - centres) * dtheta
     order2 = (np.arange(1, amp.shape[0] + 1) ** 2.0)[:, None]
-    bc = basis[:, ((np.arange(n_tracks) * n_kept)[:, None] + centres).reshape(-1)]
     return (
-        np.hstack([bc, deriv]), p0, n_tracks, starts.size, centres, starts, ends, half,
-        0.5 * half**2,
-        np.maximum.reduceat(p0, st.reshape(-1)), np.minimum.reduceat(p0, st.reshape(-1)),
+        p0, n_tracks, starts.size, centres, starts, ends, half, 0.5 * half**2,
+        np.maximum.reduceat(p0, st), np.minimum.reduceat(p0, st),
         np.ascontiguousarray(amp), np.ascontiguousarray(amp * order2), amp.max(axis=0),
         float(np.abs(p0).max()),
     )  # fmt: skip

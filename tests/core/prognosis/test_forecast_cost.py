@@ -733,7 +733,7 @@ def test_oor_basis_made_lazily_is_the_recurrence_at_every_angle():
     for start, level0, offsets in _oor_cases():
         ob = tr.oor_basis(start)
         tr.oor_of_offsets(ob, level0, offsets)
-        done = ob._lazy[0]
+        done = ob.kernel_args()[2]
         assert 0 < done.sum() < done.size  # partly made
         want = _numpy_basis(start).basis
         scale = np.abs(want).max()
