@@ -59,6 +59,10 @@ class StartProfile:
     n_angles : int
     radius_m : float
         Mean rolling radius of the profile [m].
+    track_profiles_um : ndarray, (n_tracks, N), optional
+        Each track's closure-corrected profile (the inverse DFT of the closure fit's
+        spectrum, of which ``track_spectra`` is the DFT): p₀ of :func:`oor_basis` without
+        an inverse DFT (None: ``irfft(track_spectra)``, equal to rounding).
     """
 
     order: np.ndarray
@@ -67,6 +71,7 @@ class StartProfile:
     track_spectra: np.ndarray
     n_angles: int
     radius_m: float
+    track_profiles_um: np.ndarray | None = field(default=None, repr=False, compare=False)
 
 
 def start_profile(analysis) -> StartProfile:
@@ -76,14 +81,15 @@ def start_profile(analysis) -> StartProfile:
             "a partial revolution cannot start a forecast (its profile is not periodic)",
             field="profile",
         )
-    spectra = np.stack([np.fft.rfft(t.profile_um) for t in analysis.tracks])
+    profiles = np.stack([np.asarray(t.profile_um, dtype=float) for t in analysis.tracks])
     return StartProfile(
         order=np.asarray(analysis.orders.order, dtype=int),
         amplitude_um=np.asarray(analysis.orders.amplitude_um, dtype=float),
         level_db=np.asarray(analysis.orders.level_db, dtype=float),
-        track_spectra=spectra,
+        track_spectra=np.stack([np.fft.rfft(p) for p in profiles]),
         n_angles=int(analysis.n_angles),
         radius_m=float(analysis.mean_radius_m),
+        track_profiles_um=profiles,
     )
 
 
@@ -335,7 +341,13 @@ def oor_basis(start: StartProfile) -> OorBasis:
     x0 = start.track_spectra
     n_full = start.n_angles
     stride = -(-n_full // _MAX_OOR_ANGLES)  # every sample up to 4 096 angles
-    p0 = np.fft.irfft(x0, n=n_full, axis=-1)[:, ::stride]  # (T, N')
+    # p₀ = irfft(X): the start's profiles themselves when it has them (X is their DFT: the
+    # same to rounding, ≤ 1e-15 of max |p₀|, without a transform of N ≈ 2 800 — a length
+    # with a large prime factor, ≈ 0.2 ms)
+    p0 = getattr(start, "track_profiles_um", None)
+    if p0 is None or np.shape(p0) != (x0.shape[0], n_full):
+        p0 = np.fft.irfft(x0, n=n_full, axis=-1)
+    p0 = p0[:, ::stride]  # (T, N')
     theta = 2.0 * np.pi * np.arange(0, n_full, stride) / n_full  # (N',)
     xs = (2.0 / n_full) * x0[:, 1 : n_max + 1].T  # (J, T): (2/N) X_n
     n_tracks, n_kept = x0.shape[0], theta.size

@@ -763,3 +763,28 @@ def test_fleet_forecasts_with_the_product_before_agree_to_rounding(histories, mo
                 assert abs(a.distance_km - b.distance_km) <= 1e-3  # 1 m
         crossed += new[key].thresholds[-1].distance_km is not None
     assert crossed >= 3
+
+
+@pytest.mark.parametrize("tracks", [1, 3])
+def test_start_profiles_are_the_inverse_dft_of_its_spectra_to_rounding(tracks):
+    """p₀ of the OOR basis is the start's own profiles (no inverse DFT of N ≈ 2 800):
+    irfft(track_spectra) to 1e-14 of max |p₀| (the rfft–irfft round trip's rounding), and
+    the start's other arrays are those made before (rfft of each track's profile)."""
+    from wheelpoly_core.analysis import analyze_profile
+    from wheelpoly_core.profiles import make_profile
+
+    w = syn.synthetic_wheels(1, seed=12, families=("rm_law",))[0]
+    x, r = syn.profile_samples(w, len(w.mileage_km) - 1)
+    rng = np.random.default_rng(4)
+    rr = np.stack([r + rng.normal(0, 0.3, r.size) for _ in range(tracks)]) if tracks > 1 else r
+    kw = {"track_mm": np.arange(tracks) * 10.0} if tracks > 1 else {}
+    a = analyze_profile(make_profile(x, rr, **kw), radius_m=w.radius_m, flats=False)
+    start = tr.start_profile(a)
+    want = np.stack([np.fft.rfft(t.profile_um) for t in a.tracks])
+    assert np.array_equal(start.track_spectra, want)
+    ob = tr.oor_basis(start)
+    inv = np.fft.irfft(start.track_spectra, n=start.n_angles, axis=-1).reshape(-1)
+    scale = np.abs(inv).max()
+    assert 0 < np.abs(ob.p0 - inv).max() <= 1e-14 * scale or np.array_equal(ob.p0, inv)
+    bare = dataclasses.replace(start, track_profiles_um=None)
+    assert np.array_equal(tr.oor_basis(bare).p0, inv)
