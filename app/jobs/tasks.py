@@ -109,35 +109,44 @@ def pack_groups(groups: list[list[Any]], size: int) -> list[list[Any]]:
 
 
 def forecast_group(
-    items: list[tuple], limits, options: dict[str, Any], pool=None, candidates=None
-) -> list[tuple]:
+    items: list[tuple], limits, options: dict[str, Any], pool=None, candidates=None,
+    prior=None,
+) -> list[tuple]:  # fmt: skip
     """Forecast the wheels of one group (pure; runs on a worker).
 
     *items*: ``(inputs, growth, calibration[, own records, fleet records])`` per wheel
     (:class:`~wheelpoly_core.prognosis.model_choice.SkillRecords`: with them the forecast
     weighs the growth shapes and takes the conformal band, as the upload refresh does; the
     fleet records may be given as the ``(start, stop)`` of the wheel's own rows in *pool*,
-    the job's pooled records, :func:`app.services.forecasts.fleet_pool`);
+    the job's pooled records, :func:`app.services.forecasts.fleet_pool`; own records None:
+    computed here with the job's fleet prior *prior*, :func:`records_group`'s function, for a
+    wheel outside the job's :func:`~app.services.forecasts.fleet_sample`);
     *candidates*: the shapes the forecasts may weigh (``shape_choice.candidate_shapes``);
     returns ``(wheel_id, doc, error)`` per wheel — one wheel's failure does not fail its
-    group.
+    group — and ``(wheel_id, doc, error, own records)`` for a wheel whose own records were
+    computed here (the coordinator stores them with its own fit).
     """
     out = []
     for inputs, growth, cal, *records in items:
+        computed = None
         try:
             inputs = fsvc.resolve_start(inputs)  # bulk loads: the latest profile analysed here
             shapes = None
             if records:  # (own, fleet) held-out records: the growth shapes and conformal band
                 own, fleet = records
+                if own is None:  # not in the job's fleet sample: its records computed here
+                    own = computed = fsvc.records_of(inputs.mileage_km, inputs.band_amplitude_um,
+                                                     growth, limits.band, prior)  # fmt: skip
                 if isinstance(fleet, tuple):  # the wheel's span in the job's pool
                     fleet = fsvc.records_without(pool, fleet)
                 shapes = fsvc.shape_plan_for(inputs, growth, limits.band, cal, (),
                                              own=own, fleet=fleet,
                                              candidates=candidates)  # fmt: skip
             doc = fsvc.compute(inputs, growth, cal, limits, shapes=shapes, **options)
-            out.append((inputs.wheel_id, doc, None))
+            row = (inputs.wheel_id, doc, None)
         except Exception as exc:  # recorded per wheel
-            out.append((inputs.wheel_id, None, f"{type(exc).__name__}: {exc}"[:1000]))
+            row = (inputs.wheel_id, None, f"{type(exc).__name__}: {exc}"[:1000])
+        out.append(row if computed is None else (*row, computed))
     return out
 
 
@@ -363,7 +372,10 @@ def run_forecast_job(
         """Buffer one task's rows; write the buffer and the progress in one write transaction
         once it holds ``WRITE_BATCH`` wheels, ``WRITE_EVERY_S`` after the previous write, or
         at the end."""
-        pending.extend(rows)
+        for row in rows:  # (wheel, doc, error[, own records computed by the task])
+            if len(row) > 3:
+                own_recs[row[0]] = row[3]
+            pending.append(row[:3])
         due = time.monotonic() - last_flush[0] >= WRITE_EVERY_S
         if not pending or not (final or due or len(pending) >= WRITE_BATCH):
             return
@@ -378,6 +390,9 @@ def run_forecast_job(
                         doc["notes"] = [*(doc.get("notes") or []), notes[wid]]
                     doc["operating_profile"] = profile
             _write_batch(s, job_id, rows, fits, settings, mode, adopt, skills=own_recs)
+            for wid, _, _ in rows:  # written: a large job's coordinator does not keep them
+                fits.pop(wid, None)
+                own_recs.pop(wid, None)
             done.update(wid for wid, _, _ in rows)
             fraction = len(done) / max(1, n_total) if tracker is None else tracker.fraction()
             _beat(
@@ -399,11 +414,17 @@ def run_forecast_job(
             # every wheel's held-out records (its shapes' skill) on the workers, then pooled
             # here for the others with the stored records of the trainsets' wheels outside
             # the job (model_choice): each wheel's forecast needs every other wheel's
+            # of a job of more wheels than FLEET_SAMPLE_WHEELS only those of its fleet
+            # sample (the wheels pooled), the others' in their forecast tasks
+            sample = fsvc.fleet_sample(items, rows)
             got = _held_out_records(
-                executor, items, limits.band, prior, factory, job_id, owner, settings, futures
-            )
+                executor, {wid: it for wid, it in items.items() if wid in sample}, limits.band,
+                prior, factory, job_id, owner, settings, futures,
+            )  # fmt: skip
             own_recs.update(got)
-            pool, spans = fsvc.fleet_pool(own_recs, rows)
+            pool, spans = fsvc.fleet_pool(
+                own_recs, [r for r in rows if r[0] in sample and r[0] not in items]
+            )
             share = getattr(executor, "share", None)  # Dask: sent to each worker once
             pool_arg = share(pool) if share is not None else pool
         groups = group_wheels(todo, mode)
@@ -419,11 +440,11 @@ def run_forecast_job(
                 payload = [
                     (inp, items[inp.wheel_id][1],
                      fsvc.calibration_for(fits[inp.wheel_id], prior),
-                     own_recs[inp.wheel_id], spans[inp.wheel_id])
+                     own_recs.get(inp.wheel_id), spans.get(inp.wheel_id, (0, 0)))
                     for inp in group
                 ]  # fmt: skip
                 f = executor.submit(forecast_group, payload, limits, options, pool_arg,
-                                    candidates)  # fmt: skip
+                                    candidates, prior)  # fmt: skip
             futures[f] = [inp.wheel_id for inp in group]
         with factory() as s:
             waiting = {f for f in futures if not isinstance(futures[f], _Records)}

@@ -48,11 +48,13 @@ from app.db.models import Profile, Wheel, WheelForecast
 from app.db.sample_files import store_for
 
 __all__ = [
+    "FLEET_SAMPLE_WHEELS",
     "GrowthConfig",
     "WheelInputs",
     "calibration_for",
     "compute",
     "fleet_pool",
+    "fleet_sample",
     "fleet_prior_for",
     "fleet_records",
     "growth_rates",
@@ -713,6 +715,30 @@ def fleet_pool(own: dict[int, Any], rows):
         spans[wid] = (n, n + k)
         n += k
     return SkillRecords.concat([*stored, *own.values()]), spans
+
+
+#: Most wheels whose held-out records a job pools (:func:`fleet_sample`): a forecast reads
+#: at most ``MAX_FLEET_RECORDS`` (2 000) fleet records, so a pool of more wheels than that
+#: gives it at most one record from most of them anyway (docs/decisions/fleet.md, "The
+#: records round of a large job").
+FLEET_SAMPLE_WHEELS = 2_000
+
+
+def fleet_sample(job_wheels, rows, limit: int | None = None) -> set[int]:
+    """The wheels whose held-out records a job pools: of the pool's wheels in its order (the
+    stored rows *rows* of wheels not among *job_wheels*, in their order, then *job_wheels* in
+    theirs — :func:`fleet_pool`'s order), at most *limit* (``FLEET_SAMPLE_WHEELS``) spread
+    evenly (``thin_positions``: every one of them when there are no more). A job of more
+    wheels then computes the records of only these before its forecasts, and those of the
+    others in their forecast tasks; with no more wheels than the limit the pool, and so every
+    forecast, is the one of all wheels."""
+    from wheelpoly_core.prognosis.model_choice import thin_positions
+
+    job = list(job_wheels)
+    inside = set(job)
+    order = [wid for wid, *_ in rows if wid not in inside] + job
+    keep = thin_positions(len(order), FLEET_SAMPLE_WHEELS if limit is None else limit)
+    return {order[i] for i in keep}
 
 
 def records_without(pool, span: tuple[int, int]):

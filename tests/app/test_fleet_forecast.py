@@ -290,7 +290,7 @@ class _Records(ThreadExecutor):
 
         def keep(*a):
             out = fn(*a)
-            self.docs.update({wid: doc for wid, doc, _ in out})
+            self.docs.update({wid: doc for wid, doc, *_ in out})
             return out
 
         return super().submit(keep, *args)
@@ -351,6 +351,117 @@ def test_held_out_records_equal_those_the_coordinator_computed(app, settings, fl
         assert have.horizon_km.tobytes() == want.horizon_km.tobytes()
         assert np.array_equal(have.error_db, want.error_db, equal_nan=True)
     assert n_records >= 32
+
+
+def test_the_fleet_sample_is_every_wheel_up_to_its_limit_then_an_even_spread():
+    """``fleet_sample``: the pool's wheels in ``fleet_pool``'s order (stored rows of wheels
+    outside the job, then the job's), all of them up to the limit, else those at rows
+    ⌊i·(n − 1)/(limit − 1)⌉ (hand-computed); a stored row of a job wheel is the job's."""
+    rows = [(1, {}), (2, None), (12, {}), (3, {})]
+    job = [11, 12, 13, 14, 15, 16, 17]
+    # pool order: 1, 2, 3, 11, 12, 13, 14, 15, 16, 17 (12's stored row is the job's)
+    assert fsvc.fleet_sample(job, rows) == {1, 2, 3, 11, 12, 13, 14, 15, 16, 17}
+    assert fsvc.fleet_sample(job, rows, limit=10) == {1, 2, 3, 11, 12, 13, 14, 15, 16, 17}
+    # 10 wheels, 4 kept: positions 0, 3, 6, 9 (0, 3, 6, 9 exactly: 9/3 = 3)
+    assert fsvc.fleet_sample(job, rows, limit=4) == {1, 11, 14, 17}
+    # 7 wheels, 3 kept: positions 0, 3, 6
+    assert fsvc.fleet_sample(job, [], limit=3) == {11, 14, 17}
+    assert fsvc.fleet_sample([], [], limit=3) == set()
+
+
+def test_a_wheel_sample_keeps_the_band_of_a_fleet_whose_wheels_differ():
+    """Why sampling wheels is enough: 20 000 wheels of 15 records each, every wheel's errors
+    scaled by a wheel effect (its records alike, the fleet's not: the case where taking
+    whole wheels could mislead); the fleet records a forecast reads from the 2 000 sampled
+    wheels (``fleet_sample``, then ``thinned``: ≈ one record per wheel) give a 90 %
+    conformal quantile that covers the whole pool's scores to within 3 binomial standard
+    deviations of 2 000 draws (±2.0 %), as the thinned whole pool does."""
+    import math
+
+    from wheelpoly_core.prognosis import conformal
+    from wheelpoly_core.prognosis.model_choice import MAX_FLEET_RECORDS, SHAPES, SkillRecords
+
+    rng = np.random.default_rng(23)
+    n_wheels, per = 20_000, 15
+    effect = rng.lognormal(0.0, 0.5, n_wheels)  # wheels differ by ×0.37–2.7 (2σ)
+    own = {}
+    for wid in range(n_wheels):
+        h = rng.uniform(1e3, 6e4, per)
+        own[wid] = SkillRecords(h, effect[wid] * rng.standard_t(4, size=(per, len(SHAPES))))
+    pool = SkillRecords.concat(list(own.values()))
+    scores = np.abs(pool.error_db[:, 0]) / conformal.scale(pool.horizon_km)
+    sample = fsvc.fleet_sample(list(own), [])
+    assert len(sample) == fsvc.FLEET_SAMPLE_WHEELS == MAX_FLEET_RECORDS
+    read = SkillRecords.concat([own[w] for w in sorted(sample)]).thinned()
+    assert read.n == MAX_FLEET_RECORDS
+    q = conformal.conformal_quantile(np.abs(read.error_db[:, 0]) / conformal.scale(read.horizon_km),
+                                     0.90)  # fmt: skip
+    coverage = float(np.mean(scores <= q))
+    assert abs(coverage - 0.90) <= 3 * math.sqrt(0.9 * 0.1 / MAX_FLEET_RECORDS), coverage
+
+
+@pytest.mark.parametrize("fail", [False, True], ids=["workers", "computed-here"])
+def test_a_job_beyond_its_fleet_sample_pools_only_the_samples_records(
+    app, settings, fleet, monkeypatch, fail
+):
+    """A job of more wheels than ``FLEET_SAMPLE_WHEELS`` (10 here) computes the held-out
+    records of its 10 sampled wheels before the forecasts (one records task; computed in
+    the coordinator when it fails) and those of the other 54 in their forecast tasks: every
+    wheel's stored records equal ``own_records`` with the job's prior byte for byte, and
+    every document equals the forecast of the same wheel given its records and, as its fleet
+    records, the concatenation of the *sampled* wheels' records other than its own (in job
+    order) — computed here without the pool, its spans or the sample rule."""
+    from app.db.models import WheelForecast
+    from app.schemas.forecasts import ForecastIn
+    from app.services.forecast_jobs import create_job
+    from app.services.shape_choice import candidate_shapes
+    from wheelpoly_core.prognosis.model_choice import SkillRecords
+
+    monkeypatch.setattr(fsvc, "FLEET_SAMPLE_WHEELS", 10)
+    limits = fsvc.limits_of(settings)
+    config = fsvc.GrowthConfig(speed_kmh=300.0)
+    with app.state.sessionmaker() as s:  # the reference, from what the job will read
+        wheels = tasks._resolve(s, BODY)
+        inputs = fsvc.load_inputs_bulk(s, wheels, settings)
+        order = [w.id for w in wheels if inputs[w.id].start_ref is not None]
+        fits, growth = {}, {}
+        for wid in order:
+            growth[wid] = fsvc.growth_rates(config, inputs[wid].radius_m)[0]
+            fits[wid] = fsvc.own_fit(inputs[wid], growth[wid], limits.band)
+        assert repo.stored_own_fits(s, {w.trainset for w in wheels}) == []  # no stored rows
+        prior = fsvc.fleet_prior_for(s, None, fits, rows=[])
+        candidates = candidate_shapes(s, settings)
+        job, _ = create_job(s, ForecastIn(**BODY), None, None)
+        jid = job.id
+    assert len(order) == 64
+    sampled = [order[i] for i in (0, 7, 14, 21, 28, 35, 42, 49, 56, 63)]  # ⌊i·63/9⌉
+    own = {wid: fsvc.own_records(inputs[wid], growth[wid], limits.band, prior) for wid in order}
+    options = dict(mode="screening", speed_kmh=300.0, km_per_day=1500.0, horizon_km=200_000.0,
+                   n_points=fsvc.TRAJECTORY_POINTS, risk=settings.forecast_risk)  # fmt: skip
+    ex = _Records(2, fail=fail)
+    try:
+        assert tasks.run_forecast_job(jid, app.state.sessionmaker, settings, ex) == "partial"
+    finally:
+        ex.shutdown()
+    assert ex.n_records == 1  # the 10 sampled wheels' records, one task
+    with app.state.sessionmaker() as s:
+        stored = dict(s.execute(select(WheelForecast.wheel_id, WheelForecast.own_fit)).all())
+    assert set(ex.docs) == set(order)
+    for wid in order:
+        have = SkillRecords.from_dict((stored[wid] or {}).get("skill"))
+        if own[wid].n == 0:
+            assert have is None
+        else:
+            assert have.horizon_km.tobytes() == own[wid].horizon_km.tobytes()
+            assert np.array_equal(have.error_db, own[wid].error_db, equal_nan=True)
+        fleet_recs = SkillRecords.concat([own[k] for k in sampled if k != wid])
+        item = (inputs[wid], growth[wid], fsvc.calibration_for(fits[wid], prior), own[wid],
+                fleet_recs)  # fmt: skip
+        ((_, want, err),) = tasks.forecast_group([item], limits, options, None, candidates)
+        assert err is None
+        got = {k: v for k, v in ex.docs[wid].items() if k != "operating_profile"}
+        want = want | ({"notes": got["notes"]} if "notes" in got else {})
+        assert got == want, wid
 
 
 def test_the_batch_upsert_keeps_the_rule_of_the_single_one(app, settings, fleet):
