@@ -119,6 +119,13 @@ class DaskExecutor:
         self.n_submitted += 1
         return f
 
+    def slots(self) -> int:
+        """Tasks that run at once: the cluster's worker threads now (1 when unknown)."""
+        try:
+            return max(1, sum(self.connected().nthreads().values()))
+        except Exception:  # unreachable: the job's first submit reports it
+            return 1
+
     def forget(self, f) -> None:
         """The coordinator is done with *f* (its result taken, or the task abandoned): the
         cluster may drop the task and its result."""

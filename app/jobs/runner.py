@@ -70,10 +70,15 @@ class ThreadExecutor:
     local = True  # tasks run in this process (they may call back into the database)
 
     def __init__(self, workers: int):
+        self.workers = int(workers)
         self._pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="wheelpoly-task")
 
     def submit(self, fn, *args):
         return self._pool.submit(fn, *args)
+
+    def slots(self) -> int:
+        """Tasks that run at once (the job's coordinator keeps a few times as many queued)."""
+        return getattr(self, "workers", 1)
 
     @staticmethod
     def as_completed(futures, timeout: float):
@@ -103,6 +108,7 @@ class PriorityThreadExecutor(ThreadExecutor):
     prioritised = True
 
     def __init__(self, workers: int):
+        self.workers = int(workers)
         self._queue: queue.PriorityQueue = queue.PriorityQueue()
         self._seq = itertools.count()
         self._threads = [

@@ -26,7 +26,7 @@ import socket
 import threading
 import time
 import uuid
-from collections import defaultdict
+from collections import defaultdict, deque
 from datetime import timedelta
 from typing import Any
 
@@ -93,6 +93,22 @@ def task_size(n_wheels: int, smallest: int) -> int:
     """Wheels per task for a job of *n_wheels*: *smallest* up to ``TASK_SPLIT`` × it, then
     ``n_wheels // TASK_SPLIT`` (at least ``TASK_SPLIT`` tasks) up to ``TASK_WHEELS_MAX``."""
     return max(smallest, min(TASK_WHEELS_MAX, n_wheels // TASK_SPLIT))
+
+
+#: Tasks a job keeps submitted and not yet collected: ``IN_FLIGHT_PER_SLOT`` × the tasks the
+#: executor runs at once (``slots``), at least ``IN_FLIGHT_MIN``. The rest are submitted as
+#: results come back, so neither the coordinator's process (which also hosts the scheduler of
+#: a local cluster) nor the scheduler holds the payloads of a 64 000-wheel job's 2 000 tasks
+#: at once, while every worker always has the next task queued.
+IN_FLIGHT_PER_SLOT = 4
+IN_FLIGHT_MIN = 16
+
+
+def in_flight(executor) -> int:
+    """Tasks a job keeps in flight on *executor* (``IN_FLIGHT_PER_SLOT`` × its slots)."""
+    slots = getattr(executor, "slots", None)
+    n = slots() if slots is not None else 1
+    return max(IN_FLIGHT_MIN, IN_FLIGHT_PER_SLOT * int(n))
 
 
 def pack_groups(groups: list[list[Any]], size: int) -> list[list[Any]]:
@@ -325,6 +341,7 @@ def run_forecast_job(
                 g, note = fsvc.growth_rates(config, inp.radius_m)
                 fits[w.id] = fsvc.own_fit(inp, g, limits.band)
                 items[w.id] = (inp, g, note)
+            bulk = None  # (the inputs are in *inputs* and *items*, dropped once submitted)
             rows = [] if full else repo.stored_own_fits(s, {w.trainset for w in wheels})
             candidates = candidate_shapes(s, settings)  # the setting, or the fleet's choice
             # the fleet prior needs every wheel's own fit: computed here (≈ 0.5 ms per wheel);
@@ -345,6 +362,7 @@ def run_forecast_job(
                     done.add(wid)
             _beat(s, job_id, owner, n_done=len(done), progress=len(done) / max(1, len(wheels)))
             s.commit()
+    del wheels  # (64 000 ORM rows at a national fleet; the job goes on with *wheel_ids*)
 
     options = dict(
         mode=mode, speed_kmh=config.max_speed_kmh,
@@ -425,12 +443,14 @@ def run_forecast_job(
             pool, spans = fsvc.fleet_pool(
                 own_recs, [r for r in rows if r[0] in sample and r[0] not in items]
             )
+            rows = []  # (pooled)
             share = getattr(executor, "share", None)  # Dask: sent to each worker once
             pool_arg = share(pool) if share is not None else pool
         groups = group_wheels(todo, mode)
         if not full:  # several bogies per task in a large job (``task_size``)
             groups = pack_groups(groups, task_size(len(todo), 4))
-        for group in groups:
+
+        def submit(group):
             if mode == "full":
                 # an in-process executor reports each loop iteration (a Dask worker cannot)
                 cb = (_iteration_beat(factory, job_id, owner, group, tracker)
@@ -446,12 +466,29 @@ def run_forecast_job(
                 f = executor.submit(forecast_group, payload, limits, options, pool_arg,
                                     candidates, prior)  # fmt: skip
             futures[f] = [inp.wheel_id for inp in group]
+            for inp in group:  # submitted: only its key is read again (the progress step)
+                keys[inp.wheel_id] = inp.key
+                inputs.pop(inp.wheel_id, None)
+                items.pop(inp.wheel_id, None)
+            return f
+
+        # submitted as results come back (``in_flight``); a submitted group's inputs are
+        # dropped here (the deque and the dicts held the only references)
+        later, keys, window = deque(groups), {}, in_flight(executor)
+        del groups, todo
+        waiting: set = set()
+
+        def top_up() -> None:
+            while later and len(waiting) < window:
+                waiting.add(submit(later.popleft()))
+
+        top_up()
         with factory() as s:
-            waiting = {f for f in futures if not isinstance(futures[f], _Records)}
             while waiting:
                 try:
                     for f in executor.as_completed(list(waiting), slice_s):
                         waiting.discard(f)
+                        top_up()
                         try:
                             rows = f.result()
                         except Exception as exc:  # the task failed (e.g. its worker died)
@@ -467,7 +504,7 @@ def run_forecast_job(
                                 ) from exc
                             reason = f"task failed: {type(exc).__name__}: {exc}"[:1000]
                             rows = [(wid, None, reason) for wid in futures[f]]
-                        record(s, rows, inputs[rows[-1][0]].key if rows else None)
+                        record(s, rows, keys.get(rows[-1][0]) if rows else None)
                         _forget(executor, futures, f)
                 except TimeoutError:
                     pass
@@ -483,6 +520,7 @@ def run_forecast_job(
                     _forget(executor, futures, f)
                 record(s, rows, None)  # written when due (WRITE_EVERY_S) or at the end
                 _keep_lease(s, job_id, owner)
+                top_up()  # (the late tasks' places)
             record(s, [], None, final=True)
             n_ok, n_failed = repo.count_results(s, job_id)
             status, err = job_outcome(n_ok, n_failed)

@@ -464,6 +464,61 @@ def test_a_job_beyond_its_fleet_sample_pools_only_the_samples_records(
         assert got == want, wid
 
 
+class _Window(ThreadExecutor):
+    """Counts the forecast tasks submitted and not yet collected by the coordinator (the
+    most at any submit) and keeps every forecast document."""
+
+    def __init__(self, workers):
+        super().__init__(workers)
+        self.out, self.most, self.n, self.docs = set(), 0, 0, {}
+
+    def submit(self, fn, *args):
+        f = super().submit(fn, *args)
+        if fn is tasks.forecast_group:
+            self.out.add(f)
+            self.n += 1
+            self.most = max(self.most, len(self.out))
+        return f
+
+    def as_completed(self, futures, timeout):
+        for f in super().as_completed(futures, timeout):
+            if f in self.out:
+                self.out.discard(f)
+                self.docs.update({wid: doc for wid, doc, *_ in f.result()})
+            yield f
+
+
+def test_a_job_keeps_only_a_window_of_tasks_in_flight_with_the_same_results(
+    app, settings, fleet, monkeypatch
+):
+    """The coordinator submits a job's forecast tasks as results come back, never more
+    than ``in_flight`` (here 3) uncollected at once, and the documents equal those of the
+    same what-if job with every task submitted at once (the window larger than the job)."""
+    from app.schemas.forecasts import ForecastIn
+    from app.services.forecast_jobs import create_job
+
+    body = BODY | {"adopt": False}  # what-if: the second job reads what the first read
+    docs = {}
+    for name, window in (("all at once", 10_000), ("window", 3)):
+        monkeypatch.setattr(tasks, "IN_FLIGHT_MIN", window)
+        monkeypatch.setattr(tasks, "IN_FLIGHT_PER_SLOT", 1)
+        with app.state.sessionmaker() as s:
+            job, _ = create_job(s, ForecastIn(**body), None, None)
+            jid = job.id
+        ex = _Window(2)
+        try:
+            assert tasks.run_forecast_job(jid, app.state.sessionmaker, settings, ex) == "partial"
+        finally:
+            ex.shutdown()
+        assert ex.n == 16  # 64 wheels, one bogie (4 wheels) per task
+        assert ex.most == min(window, 16), name
+        docs[name] = {wid: doc for wid, doc in ex.docs.items()}
+        got = _results(app, jid)
+        assert all(got[wid][0] == doc for wid, doc in ex.docs.items())
+    assert len(docs["window"]) == 64
+    assert docs["window"] == docs["all at once"]
+
+
 def test_the_batch_upsert_keeps_the_rule_of_the_single_one(app, settings, fleet):
     """``store_latest_many`` stores as ``store_latest`` does: a new row inserted, a stored
     row updated, a forecast from an older profile than the stored one's skipped while that
