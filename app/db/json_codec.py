@@ -17,6 +17,7 @@ the forecast and health documents, the own fits.
 from __future__ import annotations
 
 import json
+import sys
 from typing import Any
 
 import orjson
@@ -27,24 +28,36 @@ __all__ = ["Encoded", "dumps", "encode", "loads"]
 class Encoded:
     """A JSON document already encoded: its *text*. Not a ``str`` on purpose: an engine
     without :func:`dumps` refuses it (``not JSON serializable``) instead of storing a JSON
-    string."""
+    string. *fields*: plain values read from the document before it was encoded, for a writer
+    that needs a few of them beside the text (a fleet job's forecast task encodes its
+    documents on the worker and keeps the row columns the coordinator writes: it then
+    neither parses nor walks the document). Cheap to size (``__sizeof__``: Dask's memory
+    accounting reads it instead of walking a nested document) and to pickle."""
 
-    __slots__ = ("text",)
+    __slots__ = ("fields", "text")
 
-    def __init__(self, text: str):
+    def __init__(self, text: str, fields: dict[str, Any] | None = None):
         self.text = text
+        self.fields = fields
 
     def __repr__(self) -> str:
         return f"Encoded({len(self.text)} chars)"
 
+    def __reduce__(self):
+        return (Encoded, (self.text, self.fields))
 
-def encode(doc: Any) -> Encoded:
+    def __sizeof__(self) -> int:
+        extra = 0 if self.fields is None else sys.getsizeof(self.fields) + 64 * len(self.fields)
+        return object.__sizeof__(self) + sys.getsizeof(self.text) + extra
+
+
+def encode(doc: Any, fields: dict[str, Any] | None = None) -> Encoded:
     """*doc* as JSON text, once (orjson; the standard library for what orjson refuses, e.g.
-    integers beyond 64 bits or non-string keys)."""
+    integers beyond 64 bits or non-string keys); *fields* kept beside it (:class:`Encoded`)."""
     try:
-        return Encoded(orjson.dumps(doc).decode())
+        return Encoded(orjson.dumps(doc).decode(), fields)
     except TypeError:
-        return Encoded(json.dumps(doc))
+        return Encoded(json.dumps(doc), fields)
 
 
 def dumps(obj: Any) -> str:

@@ -125,9 +125,15 @@ def pack_groups(groups: list[list[Any]], size: int) -> list[list[Any]]:
 
 
 def forecast_group(
-    items: list[tuple], limits, options: dict[str, Any], pool=None, candidates=None,
+    items: list[tuple],
+    limits,
+    options: dict[str, Any],
+    pool=None,
+    candidates=None,
     prior=None,
-) -> list[tuple]:  # fmt: skip
+    profile: dict[str, Any] | None = None,
+    notes: dict[int, str | None] | None = None,
+) -> list[tuple]:
     """Forecast the wheels of one group (pure; runs on a worker).
 
     *items*: ``(inputs, growth, calibration[, own records, fleet records])`` per wheel
@@ -140,7 +146,13 @@ def forecast_group(
     *candidates*: the shapes the forecasts may weigh (``shape_choice.candidate_shapes``);
     returns ``(wheel_id, doc, error)`` per wheel — one wheel's failure does not fail its
     group — and ``(wheel_id, doc, error, own records)`` for a wheel whose own records were
-    computed here (the coordinator stores them with its own fit).
+    computed here (the coordinator stores them with its own fit). With the job's operating
+    *profile* (and *notes*: wheel id → its growth source's note) each document is finished
+    here (:func:`finish_doc`) and returned encoded (``fsvc.encode_forecast``: the JSON text
+    the coordinator writes, with the few row columns it writes beside it), so Dask sizes and
+    moves a string per wheel instead of a nested ≈ 30 kB dict, and the coordinator neither
+    walks nor encodes it; without, the document itself, as the coordinator finished it
+    before.
     """
     out = []
     for inputs, growth, cal, *records in items:
@@ -159,11 +171,23 @@ def forecast_group(
                                              own=own, fleet=fleet,
                                              candidates=candidates)  # fmt: skip
             doc = fsvc.compute(inputs, growth, cal, limits, shapes=shapes, **options)
+            if profile is not None:
+                note = None if notes is None else notes.get(inputs.wheel_id)
+                doc = fsvc.encode_forecast(finish_doc(doc, note, profile))
             row = (inputs.wheel_id, doc, None)
         except Exception as exc:  # recorded per wheel
             row = (inputs.wheel_id, None, f"{type(exc).__name__}: {exc}"[:1000])
         out.append(row if computed is None else (*row, computed))
     return out
+
+
+def finish_doc(doc: dict[str, Any], note: str | None, profile: dict[str, Any]) -> dict:
+    """A job's forecast document as it is stored: the growth source's *note* appended to its
+    ``notes``, the job's operating *profile* (``operating_profile``) set; in place."""
+    if note:
+        doc["notes"] = [*(doc.get("notes") or []), note]
+    doc["operating_profile"] = profile
+    return doc
 
 
 def records_group(items: list[tuple], band: tuple[int, int], prior) -> list[tuple]:
@@ -403,10 +427,8 @@ def run_forecast_job(
         s.rollback()
         with writing(s):
             for wid, doc, _err in rows:
-                if doc is not None:
-                    if notes.get(wid):
-                        doc["notes"] = [*(doc.get("notes") or []), notes[wid]]
-                    doc["operating_profile"] = profile
+                if type(doc) is dict:  # full mode (the screening tasks finish theirs)
+                    finish_doc(doc, notes.get(wid), profile)
             _write_batch(s, job_id, rows, fits, settings, mode, adopt, skills=own_recs)
             for wid, _, _ in rows:  # written: a large job's coordinator does not keep them
                 fits.pop(wid, None)
@@ -464,7 +486,9 @@ def run_forecast_job(
                     for inp in group
                 ]  # fmt: skip
                 f = executor.submit(forecast_group, payload, limits, options, pool_arg,
-                                    candidates, prior)  # fmt: skip
+                                    candidates, prior, profile,
+                                    {inp.wheel_id: notes[inp.wheel_id] for inp in group
+                                     if notes[inp.wheel_id]})  # fmt: skip
             futures[f] = [inp.wheel_id for inp in group]
             for inp in group:  # submitted: only its key is read again (the progress step)
                 keys[inp.wheel_id] = inp.key
@@ -732,12 +756,17 @@ def _store(s, job_id, wheel, doc, fit, settings, mode, skill=None) -> bool:
 
 def _write_batch(s, job_id, rows, fits, settings, mode, adopt=False, skills=None) -> set[int]:
     """:func:`_write` for a batch of ``(wheel_id, doc, error)``: each document encoded once
-    (``json_codec.encode``: the result row and the wheel's forecast row write the same text),
+    (``json_codec.encode``: the result row and the wheel's forecast row write the same text;
+    a screening task's documents arrive encoded, with their row columns: written as they are),
     the results in one insert; for an adopted job the wheels read in one query, their
     forecast rows upserted in bulk (:func:`app.services.forecasts.store_latest_many`), their
     health refreshed in bulk; the wheel ids written. *skills*: wheel id → held-out records,
     stored with the own fit."""
-    encoded = {wid: json_codec.encode(doc) for wid, doc, _ in rows if doc is not None}
+    encoded = {
+        wid: doc if isinstance(doc, json_codec.Encoded) else json_codec.encode(doc)
+        for wid, doc, _ in rows
+        if doc is not None
+    }  # (a screening task's documents come encoded)
     repo.fast_compression(s)  # PostgreSQL: the documents compressed by lz4, not pglz
     if adopt:  # the wheels' row locks first, in id order, before the results' inserts (their
         # foreign keys share-lock the wheel rows): as every writer of a wheel takes them

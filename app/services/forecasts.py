@@ -879,6 +879,24 @@ def summary(doc: dict[str, Any]) -> dict[str, Any]:
     }
 
 
+def row_fields(doc) -> dict[str, Any]:
+    """What a job writes beside a forecast document: its profile id and :func:`summary`'s
+    columns — of a document, or of one encoded by :func:`encode_forecast` (its fields)."""
+    fields = getattr(doc, "fields", None)
+    if fields is not None:
+        return fields
+    return {"profile_id": doc.get("profile_id"), **summary(doc)}
+
+
+def encode_forecast(doc: dict[str, Any]):
+    """*doc* encoded once (``json_codec.encode``: the text the result row and the wheel's
+    forecast row are written with) with its :func:`row_fields` kept beside it: a fleet job's
+    task returns this, so the coordinator neither walks nor encodes the document."""
+    from app.db import json_codec
+
+    return json_codec.encode(doc, row_fields(doc))
+
+
 def _short_reach(doc: dict[str, Any]) -> float | None:
     """``no_alarm_within_km`` when it falls short of the forecast's horizon (a band verified
     less far: the plan and the health reason say so), else None (the column's meaning)."""
@@ -941,12 +959,14 @@ def store_latest_many(
 ) -> set[int]:
     """:func:`store_latest` of many wheels (no commit): *entries* ``(wheel_id, trainset, doc,
     encoded, own)`` with the document also as encoded JSON (``app.db.json_codec.encode``,
-    written as is); the stored rows' profile ids read in one query, the stored rows updated
-    in one executemany statement and the missing ones inserted in one (no row object enters
-    the session). The same rule: a forecast from an older profile than the stored one's is
-    not stored unless that profile was withdrawn or moved. Returns the wheel ids stored.
-    (*stored*: wheel id → the profile id of its stored row, of the entries' wheels that have
-    one, when the caller has read them in the same transaction.)"""
+    written as is; *doc* may be that encoded document itself when it keeps its
+    :func:`row_fields`: :func:`encode_forecast`); the stored rows' profile ids read in one
+    query, the stored rows updated in one executemany statement and the missing ones
+    inserted in one (no row object enters the session). The same rule: a forecast from an
+    older profile than the stored one's is not stored unless that profile was withdrawn or
+    moved. Returns the wheel ids stored. (*stored*: wheel id → the profile id of its stored
+    row, of the entries' wheels that have one, when the caller has read them in the same
+    transaction.)"""
     return set(_store_many(session, entries, mode=mode, job_id=job_id, stored=stored))
 
 
@@ -957,7 +977,8 @@ def _store_many(session, entries, *, mode, job_id, stored) -> dict[int, dict]:
         stored = repo.forecast_profile_ids(session, [e[0] for e in entries])
     updates, inserts, done = [], [], {}
     for wheel_id, trainset, doc, encoded, own in entries:
-        pid = doc.get("profile_id")
+        cols = dict(row_fields(doc))  # (a document, or one encoded on the worker)
+        pid = cols.pop("profile_id")
         exists = wheel_id in stored
         spid = stored.get(wheel_id)
         if exists and spid and pid and pid < spid:
@@ -966,7 +987,7 @@ def _store_many(session, entries, *, mode, job_id, stored) -> dict[int, dict]:
                 continue
         values = dict(
             wheel_id=wheel_id, trainset=trainset, mode=mode, job_id=job_id, profile_id=pid,
-            own_fit=own, result=encoded, updated_at=utcnow(), **summary(doc),
+            own_fit=own, result=encoded, updated_at=utcnow(), **cols,
         )  # fmt: skip
         if not exists:
             inserts.append(values)

@@ -290,10 +290,17 @@ class _Records(ThreadExecutor):
 
         def keep(*a):
             out = fn(*a)
-            self.docs.update({wid: doc for wid, doc, *_ in out})
+            self.docs.update({wid: _decoded(doc) for wid, doc, *_ in out})
             return out
 
         return super().submit(keep, *args)
+
+
+def _decoded(doc):
+    """A task's document as a dict: screening tasks return theirs encoded (the text written)."""
+    from app.db import json_codec
+
+    return json_codec.loads(doc.text) if isinstance(doc, json_codec.Encoded) else doc
 
 
 def _boom(*_):
@@ -338,7 +345,7 @@ def test_held_out_records_equal_those_the_coordinator_computed(app, settings, fl
         stored = dict(s.execute(select(WheelForecast.wheel_id, WheelForecast.own_fit)).all())
         latest = dict(s.execute(select(WheelForecast.wheel_id, WheelForecast.result)).all())
     assert len(ex.docs) == 64
-    for wid, doc in ex.docs.items():  # (the coordinator's notes and profile added)
+    for wid, doc in ex.docs.items():  # (the task's notes and profile added)
         assert got[wid][0] == doc and latest[wid] == doc
     n_records = 0
     for wid, g in growth.items():
@@ -668,3 +675,134 @@ def test_a_fleet_jobs_documents_are_compressed_fast_and_read_back_the_same(app, 
     assert len(ex.docs) == 64
     for wid, doc in ex.docs.items():
         assert got[wid][0] == doc and latest[wid] == doc
+
+
+def _forecast_group_before(items, limits, options, pool=None, candidates=None, prior=None,
+                           *_finish):  # fmt: skip
+    """Reference, the task before (kept as it was): the forecast documents returned as dicts,
+    the coordinator then appended each wheel's note and set the operating profile
+    (``record`` before), then encoded them (``_write_batch``). Called without the job's
+    profile, the task today returns its dicts and the coordinator finishes them so."""
+    return tasks.forecast_group(items, limits, options, pool, candidates, prior)
+
+
+def _finished_before(doc, note, profile):
+    """Reference: what the coordinator did to a task's document before writing it."""
+    if note:
+        doc["notes"] = [*(doc.get("notes") or []), note]
+    doc["operating_profile"] = profile
+    return doc
+
+
+class _Before(ThreadExecutor):
+    """The forecast tasks run as before (dict documents, finished in the coordinator)."""
+
+    def submit(self, fn, *args):
+        return super().submit(_forecast_group_before if fn is tasks.forecast_group else fn,
+                              *args)  # fmt: skip
+
+
+def _stored_texts(app, jid) -> tuple[dict, dict]:
+    """The job's result rows and the wheels' forecast rows: wheel id → (JSON text as stored,
+    the other columns)."""
+    from sqlalchemy import String, cast
+
+    from app.db.models import WheelForecast
+
+    def cols(table, skip):
+        return [c for c in table.__table__.columns if c.name not in skip]
+
+    with app.state.sessionmaker() as s:
+        r_cols = cols(ForecastResult, {"id", "job_id", "result", "created_at"})
+        res = {
+            row[0]: (row[1], row[2:])
+            for row in s.execute(
+                select(ForecastResult.wheel_id, cast(ForecastResult.result, String), *r_cols)
+                .where(ForecastResult.job_id == jid)
+            )
+        }  # fmt: skip
+        f_cols = cols(WheelForecast, {"id", "job_id", "result", "updated_at"})
+        fc = {
+            row[0]: (row[1], row[2:])
+            for row in s.execute(
+                select(WheelForecast.wheel_id, cast(WheelForecast.result, String), *f_cols)
+            )
+        }
+    return res, fc
+
+
+def test_documents_encoded_by_the_tasks_are_those_the_coordinator_wrote(app, settings, fleet):
+    """The forecast tasks finish (note, operating profile) and encode their documents: the
+    same fleet job run as before (dict documents finished and encoded by the coordinator:
+    the reference) and as now stores, in its result rows and the wheels' forecast rows, the
+    same JSON text byte for byte and the same columns, and reads back the same documents,
+    value for value; a task's encoded document is the text of the reference's dict."""
+    from app.db import json_codec
+    from app.schemas.forecasts import ForecastIn
+    from app.services.forecast_jobs import create_job
+
+    stored, read = [], []
+    for ex in (_Before(2), _Records(2), _Before(2)):  # (the last: the rows stored before
+        # the second job, the same fleet prior and stored fits: the first and last agree)
+        with app.state.sessionmaker() as s:
+            job, _ = create_job(s, ForecastIn(**BODY), None, None)
+            jid = job.id
+        try:
+            assert tasks.run_forecast_job(jid, app.state.sessionmaker, settings, ex) == "partial"
+        finally:
+            ex.shutdown()
+        stored.append(_stored_texts(app, jid))
+        read.append(_results(app, jid))
+    (res_old, fc_old), (res_new, fc_new), (res_again, fc_again) = stored
+    assert res_old == res_again and fc_old == fc_again  # the reference is repeatable
+    assert len(res_new) == 65 and len(fc_new) == 64
+    assert res_new == res_old  # text byte for byte, km_to_alarm and error alike
+    assert fc_new == fc_old  # the forecast rows: text and every summary column
+    assert read[1] == read[0]  # the documents read back, value for value
+    # one task called directly: its encoded text is the reference's, finished as before
+    limits = fsvc.limits_of(settings)
+    config = fsvc.GrowthConfig(speed_kmh=300.0)
+    with app.state.sessionmaker() as s:
+        wheels = [w for w in repo.all_wheels(s)][:6]
+        inputs = fsvc.load_inputs_bulk(s, wheels, settings)
+    items, notes = [], {}
+    for w in wheels:
+        if inputs[w.id].start_ref is None:
+            continue
+        g, note = fsvc.growth_rates(config, inputs[w.id].radius_m)
+        fit = fsvc.own_fit(inputs[w.id], g, limits.band)
+        items.append((inputs[w.id], g, fsvc.calibration_for(fit, None)))
+        notes[w.id] = note or "a note"  # (the demo's source gives none: a note appended)
+    options = dict(mode="screening", speed_kmh=300.0, km_per_day=1500.0, horizon_km=200_000.0,
+                   n_points=fsvc.TRAJECTORY_POINTS, risk=settings.forecast_risk)  # fmt: skip
+    profile = config.to_dict() | {"km_per_day": 1500.0}
+    new = tasks.forecast_group(items, limits, options, None, None, None, profile, notes)
+    old = _forecast_group_before(items, limits, options)
+    assert len(new) == len(old) >= 4
+    for (wid, enc, err), (wid0, doc, err0) in zip(new, old, strict=True):
+        assert (wid, err) == (wid0, err0) and err is None
+        want = _finished_before(doc, notes[wid], profile)
+        assert enc.text == json_codec.encode(want).text
+        assert json_codec.loads(enc.text) == want
+        assert enc.fields == {"profile_id": want["profile_id"], **fsvc.summary(want)}
+        assert want["notes"][-1] == notes[wid]
+
+
+def test_an_encoded_result_is_cheap_to_size_and_pickle():
+    """A task's encoded document: pickled as its text and fields, sized (``sys.getsizeof``,
+    what ``dask.sizeof`` falls back to) by its text without walking anything."""
+    import pickle
+    import sys
+
+    from app.db import json_codec
+
+    doc = {"a": [0.5] * 3000, "km_to_alarm": 12.5, "profile_id": 3}
+    enc = fsvc.encode_forecast(doc)
+    back = pickle.loads(pickle.dumps(enc, protocol=5))
+    assert type(back) is json_codec.Encoded
+    assert (back.text, back.fields) == (enc.text, enc.fields)
+    assert back.fields["km_to_alarm"] == 12.5 and back.fields["profile_id"] == 3
+    assert sys.getsizeof(enc) >= len(enc.text) > 12_000
+    assert json_codec.dumps(back) == enc.text
+    dask_sizeof = pytest.importorskip("dask.sizeof").sizeof
+    assert len(enc.text) <= dask_sizeof(enc) < len(enc.text) + 4_000

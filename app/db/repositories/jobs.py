@@ -212,6 +212,15 @@ def any_result_ok(session: Session, job_id: int) -> bool:
     )
 
 
+def _km_to_alarm(doc) -> float | None:
+    """The result row's ``km_to_alarm`` from a document, or from the fields kept beside an
+    encoded one (``json_codec.Encoded``: a fleet job's task encodes its documents)."""
+    if doc is None:
+        return None
+    fields = getattr(doc, "fields", None)
+    return (fields if fields is not None else doc).get("km_to_alarm")
+
+
 def add_result(
     session: Session, job_id: int, wheel_id: int, doc: dict | None, error: str | None
 ) -> bool:
@@ -220,7 +229,7 @@ def add_result(
         job_id=job_id,
         wheel_id=wheel_id,
         result=doc if doc is not None else {"error": error},
-        km_to_alarm=None if doc is None else doc.get("km_to_alarm"),
+        km_to_alarm=_km_to_alarm(doc),
         error=error,
     )
     try:
@@ -235,7 +244,8 @@ def add_results(session: Session, job_id: int, rows, encoded=None) -> set[int]:
     """Insert many (job, wheel) results — *rows*: ``(wheel_id, doc, error)`` — in one
     statement; the wheel ids written. When one of them exists already (a process that took
     the job over wrote it), each is inserted on its own as :func:`add_result` does.
-    *encoded*: wheel id → its document already encoded (``app.db.json_codec.Encoded``)."""
+    *encoded*: wheel id → its document already encoded (``app.db.json_codec.Encoded``; a
+    row's *doc* may be one itself, with its fields kept)."""
     from sqlalchemy import insert
 
     encoded = encoded or {}
@@ -244,7 +254,7 @@ def add_results(session: Session, job_id: int, rows, encoded=None) -> set[int]:
             job_id=job_id,
             wheel_id=wid,
             result=encoded.get(wid, doc) if doc is not None else {"error": err},
-            km_to_alarm=None if doc is None else doc.get("km_to_alarm"),
+            km_to_alarm=_km_to_alarm(doc),
             error=err,
             created_at=utcnow(),
         )
