@@ -74,6 +74,37 @@ def postgres_cpu_s(engine, app: str) -> tuple[dict[int, float], dict[int, float]
     return mine, bg
 
 
+def thread_cpu_s() -> dict[str, float]:
+    """CPU [s] now of each thread of this process by name (Python threads by their
+    ``threading`` name with digits dropped — ``Dask-Offload_0`` → ``Dask-Offload_`` — others
+    by their kernel name), summed over the threads of a name; threads that ended are lost."""
+    import re
+    import threading
+
+    names = {t.native_id: re.sub(r"[0-9]+", "", t.name) for t in threading.enumerate()}
+    tick = os.sysconf("SC_CLK_TCK")
+    out: dict[str, float] = {}
+    for tid in os.listdir("/proc/self/task"):
+        try:
+            with open(f"/proc/self/task/{tid}/stat") as f:
+                head, rest = f.read().rsplit(")", 1)
+        except OSError:
+            continue
+        parts = rest.split()
+        name = names.get(int(tid)) or head.split("(", 1)[1]
+        out[name] = out.get(name, 0.0) + (int(parts[11]) + int(parts[12])) / tick
+    return out
+
+
+def _thread_delta(before: dict[str, float], after: dict[str, float]) -> dict[str, float]:
+    return {k: v - before.get(k, 0.0) for k, v in after.items() if v - before.get(k, 0.0) > 0}
+
+
+def _show_threads(label: str, d: dict[str, float], ms: float) -> str:
+    top = sorted(d.items(), key=lambda kv: -kv[1])
+    return f"{label}: " + ", ".join(f"{k} {v * ms:.1f}" for k, v in top if v * ms >= 0.05)
+
+
 def _delta(before: dict[int, float], after: dict[int, float]) -> float:
     return sum(v - before.get(pid, 0.0) for pid, v in after.items())
 
@@ -235,6 +266,12 @@ def main(argv=None) -> int:
         help="first one job with the tasks run inline in this process (timed)",
     )
     ap.add_argument(
+        "--lean-workers",
+        action="store_true",
+        help="the workers' Dask settings of `wheelpoly worker` (app.jobs.dask_runner."
+        "WORKER_CONFIG: profiler off, system monitor every 5 s without disk counters)",
+    )
+    ap.add_argument(
         "--no-worker-profiler",
         action="store_true",
         help="the workers' statistical profiler off (distributed.worker.profile)",
@@ -290,6 +327,15 @@ def main(argv=None) -> int:
             import dask
 
             dask.config.set({"distributed.worker.profile.enabled": False})
+        if args.lean_workers:  # (a tree without them: nothing set, said so)
+            import dask
+
+            from app.jobs import dask_runner
+
+            lean = getattr(dask_runner, "WORKER_CONFIG", None)
+            print(f"lean workers: {lean}", flush=True)
+            if lean:
+                dask.config.set(lean)
         cluster = distributed.LocalCluster(
             n_workers=args.workers, threads_per_worker=1, processes=True,
             dashboard_address=None, silence_logs=40,
@@ -305,9 +351,13 @@ def main(argv=None) -> int:
                     vacuum(url)
                 c.run(_time_tasks, bool(args.profile and last))
                 w0 = sum(c.run(_worker_rusage).values())
+                wt0 = c.run(thread_cpu_s)
                 p0, m0 = postgres_cpu_s(engine, app), time.process_time()
+                mt0 = thread_cpu_s()
                 wall, n = run_job(factory, settings, ex)
+                mt1 = thread_cpu_s()
                 m1, p1 = time.process_time(), postgres_cpu_s(engine, app)
+                wt1 = c.run(thread_cpu_s)
                 pg, bg = _delta(p0[0], p1[0]), _delta(p0[1], p1[1])
                 w1 = sum(c.run(_worker_rusage).values())
                 tk = sum(c.run(_task_cpu, prof if (args.profile and last) else None).values())
@@ -320,6 +370,13 @@ def main(argv=None) -> int:
                       f"{(w1 - w0 + m1 - m0 + pg) * ms:.1f} (+ the server's background "
                       f"processes {bg * ms:.1f}, shared)  [{fs.load()}]",
                       flush=True)  # fmt: skip
+                wt: dict[str, float] = {}
+                for addr, after in wt1.items():
+                    for k, v in _thread_delta(wt0.get(addr, {}), after).items():
+                        wt[k] = wt.get(k, 0.0) + v
+                print("  CPU per wheel by thread [ms]: "
+                      + _show_threads("coordinator's process", _thread_delta(mt0, mt1), ms)
+                      + "; " + _show_threads("workers", wt, ms), flush=True)  # fmt: skip
                 if args.profile and last:
                     files = list(c.run(_profile_stop, prof).values())
                     import pstats

@@ -247,4 +247,6 @@ def worker_cmd(
         fail("--nworkers/--nthreads: give 1 to 64")
     argv = [sys.executable, "-m", "dask", "worker", scheduler, "--preload", "app.jobs.preload",
             "--nworkers", str(nworkers), "--nthreads", str(nthreads)]  # fmt: skip
-    os.execv(sys.executable, argv)
+    from app.jobs.dask_runner import worker_environ
+
+    os.execve(sys.executable, argv, worker_environ(os.environ))  # (the workers' Dask settings)

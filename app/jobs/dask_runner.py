@@ -27,7 +27,30 @@ import time
 
 from app.jobs.runner import SMALL_JOB_PRIORITY, ExecutorUnavailable, InlineRunner, PriorityView
 
-__all__ = ["DaskExecutor", "DaskRunner", "SchedulerUnavailable"]
+__all__ = ["WORKER_CONFIG", "DaskExecutor", "DaskRunner", "SchedulerUnavailable", "worker_environ"]
+
+#: Dask settings of the workers ``wheelpoly worker`` starts (each a default: a value set in
+#: the environment wins). A forecast task runs seconds of numpy on the worker's one thread;
+#: the worker's event loop meanwhile sampled that thread's stack every 10 ms (the
+#: statistical profiler, for the dashboard) and read /proc through psutil every 500 ms (the
+#: system monitor, disk counters included) — time-based work that also takes the GIL from
+#: the task at each /proc read; measured in docs/decisions/fleet.md ("Results encoded on
+#: the workers"). The memory monitor (spilling, pausing, the nanny's restart) is unchanged.
+WORKER_CONFIG = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.admin.system-monitor.disk": False,
+}
+
+
+def worker_environ(environ) -> dict[str, str]:
+    """*environ* with :data:`WORKER_CONFIG` as ``DASK_…`` variables where not set (dask's
+    names: ``DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED``)."""
+    out = dict(environ)
+    for key, value in WORKER_CONFIG.items():
+        name = "DASK_" + "__".join(k.upper().replace("-", "_") for k in key.split("."))
+        out.setdefault(name, str(value))
+    return out
 
 
 class SchedulerUnavailable(ExecutorUnavailable):

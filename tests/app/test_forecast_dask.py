@@ -188,3 +188,26 @@ def test_full_job_for_one_car_on_dask(app, client, settings, dask_client):
     res = _results(factory, jid)
     assert len(res) == 8 and all(r.error is None for r in res.values())
     assert {r.result["mode"] for r in res.values()} == {"full"}
+
+
+def test_wheelpoly_worker_sets_the_lean_worker_settings_unless_given():
+    """``wheelpoly worker`` starts ``dask worker`` with ``WORKER_CONFIG`` as environment
+    variables dask reads (profiler off, system monitor every 5 s without disk counters); a
+    value already in the environment is kept."""
+    import dask
+
+    from app.jobs.dask_runner import WORKER_CONFIG, worker_environ
+
+    env = worker_environ({"PATH": "/bin", "DASK_DISTRIBUTED__ADMIN__SYSTEM_MONITOR__DISK": "True"})
+    assert env["PATH"] == "/bin"
+    assert env["DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED"] == "False"
+    assert env["DASK_DISTRIBUTED__ADMIN__SYSTEM_MONITOR__INTERVAL"] == "5s"
+    assert env["DASK_DISTRIBUTED__ADMIN__SYSTEM_MONITOR__DISK"] == "True"  # kept
+    got = dask.config.collect_env(env)
+    cfg = dask.config.update(dask.config.collect([], env={}), got, priority="new")
+    assert dask.config.get("distributed.worker.profile.enabled", config=cfg) is False
+    assert dask.config.get("distributed.admin.system-monitor.interval", config=cfg) == "5s"
+    assert dask.config.get("distributed.admin.system-monitor.disk", config=cfg) is True
+    assert set(WORKER_CONFIG) == {"distributed.worker.profile.enabled",
+                                  "distributed.admin.system-monitor.interval",
+                                  "distributed.admin.system-monitor.disk"}  # fmt: skip
