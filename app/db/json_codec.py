@@ -68,21 +68,28 @@ def dumps(obj: Any) -> str:
     return json.dumps(obj)
 
 
-#: digits → "1", everything else → " " (:func:`loads` looks for 19 digits in a row: an integer
-#: orjson may read as a float, beyond 64 bits, or a float's leading zeros and digits — then the
-#: standard library reads the text: slower, the same values). A C pass, ≈ 10 µs for 9 kB.
-_DIGITS = bytes(0x31 if 0x30 <= i <= 0x39 else 0x20 for i in range(256))
+#: digits → "1", "." kept, everything else → " " (:func:`loads` looks for 19 digits in a row
+#: not right after a decimal point: an integer orjson may read as a float, beyond 64 bits, or
+#: the integer part or exponent of a float — then the standard library reads the text:
+#: slower, the same values). A fraction's digits (``0.0012345678901234567``: a float below
+#: 0.01 in its shortest form, common in the stored analyses) are read by orjson, as
+#: correctly rounded as the standard library (tests/app/test_json_reads.py). A C pass,
+#: ≈ 10 µs for 9 kB.
+_DIGITS = bytes(0x31 if 0x30 <= i <= 0x39 else 0x2E if i == 0x2E else 0x20 for i in range(256))
 _LONG_RUN = b"1" * 19
+_LONG_INTEGER = b" " + _LONG_RUN
 
 
 def loads(text: str | bytes) -> Any:
     """The engines' JSON deserializer: orjson (≈ 3–5× the standard library's speed on the
     stored documents), the standard library for what orjson refuses or reads otherwise —
     ``NaN``/``Infinity`` literals (``json.dumps`` writes them: rows stored by it before),
-    lone surrogates, and any text with 19 digits in a row (orjson reads integers beyond 64
-    bits as floats) — so every text reads as the same values as ``json.loads`` gives."""
+    lone surrogates, and any text with 19 digits in a row outside a fraction (orjson reads
+    integers beyond 64 bits as floats) — so every text reads as the same values as
+    ``json.loads`` gives."""
     raw = text.encode(errors="surrogatepass") if type(text) is str else bytes(text)
-    if _LONG_RUN not in raw.translate(_DIGITS):
+    digits = raw.translate(_DIGITS)
+    if _LONG_INTEGER not in digits and not digits.startswith(_LONG_RUN):
         try:
             return orjson.loads(text)
         except orjson.JSONDecodeError:

@@ -76,3 +76,30 @@ def test_documents_read_back_through_the_engine_as_json_loads_reads_them(app):
     assert _same(got, json.loads(text))
     assert got["levels"] == doc["levels"] and got["n"] == 2**40
     assert not sqlite or math.isnan(got["old"])
+
+
+def test_long_fractions_are_read_by_orjson_bit_for_bit(monkeypatch):
+    """Floats whose shortest form has 19 or more fraction digits (below 0.01: leading zeros,
+    as in the stored analyses) are read by orjson — the same values as ``json.loads``, bit for
+    bit; 19 digits in a row elsewhere (an integer beyond 64 bits, a float's integer part or
+    exponent) still go to the standard library."""
+    rng = np.random.default_rng(19)
+    floats = np.concatenate([
+        10.0 ** rng.uniform(-4, -2, 20_000), -(10.0 ** rng.uniform(-4, -2, 5_000)),
+        rng.uniform(0, 1e-3, 5_000),
+    ])  # fmt: skip
+    texts = [json.dumps(float(x)) for x in floats]
+    long = [t for t in texts if any(len(r) >= 19 for r in t.split(".")[1:])]
+    assert len(long) > 20_000
+    doc = json.dumps({"levels": [float(x) for x in floats[:3000]], "n": 12})
+    seen = []
+    real = json.loads
+    monkeypatch.setattr(json_codec.json, "loads", lambda t: seen.append(t) or real(t))
+    for t in [*texts, doc]:
+        assert _same(json_codec.loads(t), real(t)), t
+        assert _same(json_codec.loads(t.encode()), real(t)), t
+    assert seen == []  # every one read by orjson
+    for t in (json.dumps(2**70), json.dumps([1, -(2**70)]), "12345678901234567890.5",
+              "1e0000000000000000000001", '{"a": 10000000000000000000}'):  # fmt: skip
+        assert _same(json_codec.loads(t), real(t)), t
+    assert len(seen) == 5
