@@ -491,7 +491,7 @@ class _Window(ThreadExecutor):
         for f in super().as_completed(futures, timeout):
             if f in self.out:
                 self.out.discard(f)
-                self.docs.update({wid: doc for wid, doc, *_ in f.result()})
+                self.docs.update({wid: _decoded(doc) for wid, doc, *_ in f.result()})
             yield f
 
 
