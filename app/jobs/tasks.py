@@ -27,6 +27,7 @@ import threading
 import time
 import uuid
 from collections import defaultdict, deque
+from dataclasses import dataclass
 from datetime import timedelta
 from typing import Any
 
@@ -124,6 +125,46 @@ def pack_groups(groups: list[list[Any]], size: int) -> list[list[Any]]:
     return out
 
 
+@dataclass(frozen=True)
+class WheelRef:
+    """What a job keeps of a wheel between reading its inputs for the own fit and reading
+    them again for its task (the columns ``load_inputs_bulk`` and ``group_wheels`` read)."""
+
+    id: int
+    key: str
+    trainset: str
+    car: int
+    axle: int
+    side: str
+    nominal_radius_m: float | None
+
+    @classmethod
+    def of(cls, w) -> WheelRef:
+        return cls(w.id, w.key, w.trainset, w.car, w.axle, w.side, w.nominal_radius_m)
+
+
+class _Reloader:
+    """A screening job's inputs read again as its tasks are submitted: the wheels of the
+    groups still to submit, ``BULK_WHEELS`` at a time in submission order, each dropped once
+    its task has it (so the coordinator holds one chunk, not the fleet)."""
+
+    def __init__(self, factory, settings):
+        self.factory, self.settings, self.ready = factory, settings, {}
+
+    def take(self, group: list[WheelRef], later) -> list:
+        """The inputs of *group*'s wheels (*later*: the groups after it, in order)."""
+        if any(r.id not in self.ready for r in group):
+            chunk = list(group)
+            for g in later:
+                if len(chunk) + len(g) > fsvc.BULK_WHEELS:
+                    break
+                chunk += g
+            chunk = [r for r in chunk if r.id not in self.ready]
+            with self.factory() as rs:
+                self.ready |= fsvc.load_inputs_bulk(rs, chunk, self.settings)
+        return [self.ready.pop(r.id) for r in group]
+
+
 def forecast_group(
     items: list[tuple],
     limits,
@@ -157,6 +198,9 @@ def forecast_group(
     out = []
     for inputs, growth, cal, *records in items:
         computed = None
+        if inputs.start is None and inputs.start_ref is None:  # (withdrawn meanwhile)
+            out.append((inputs.wheel_id, None, inputs.error or "no profile to start from"))
+            continue
         try:
             inputs = fsvc.resolve_start(inputs)  # bulk loads: the latest profile analysed here
             shapes = None
@@ -352,20 +396,31 @@ def run_forecast_job(
             full = mode == "full"
             # screening: every wheel's inputs in a few bulk queries, the latest profiles analysed
             # on the workers; full: per wheel, analysed here (the car's wear loop starts from it)
-            bulk = None if full else fsvc.load_inputs_bulk(s, wheels, settings)
-            for w in wheels:
-                inp = fsvc.load_inputs(s, w, settings, keep_analysis=True) if full else bulk[w.id]
-                inputs[w.id] = inp
-                if inp.start is None and inp.start_ref is None:
-                    errors[w.id] = inp.error
-                    continue
-                if full:  # rates (and the fit on them) come from the car's wear loop, on a worker
-                    fits[w.id], items[w.id] = None, (inp, None, None)
-                    continue
-                g, note = fsvc.growth_rates(config, inp.radius_m)
-                fits[w.id] = fsvc.own_fit(inp, g, limits.band)
-                items[w.id] = (inp, g, note)
-            bulk = None  # (the inputs are in *inputs* and *items*, dropped once submitted)
+            # screening: BULK_WHEELS wheels' inputs at a time for the own fits, kept only as
+            # far as the fits need them (read again when their tasks are submitted: a
+            # national fleet's inputs are ≈ 6 kB per wheel); full: per wheel, analysed here
+            # (the car's wear loop starts from it)
+            refs = {w.id: WheelRef.of(w) for w in wheels}
+            latest: dict[int, int | None] = {}
+            step = len(wheels) if full else fsvc.BULK_WHEELS
+            for i in range(0, len(wheels), max(1, step)):
+                chunk = wheels[i : i + step]
+                bulk = None if full else fsvc.load_inputs_bulk(s, chunk, settings)
+                for w in chunk:
+                    inp = (fsvc.load_inputs(s, w, settings, keep_analysis=True) if full
+                           else bulk[w.id])  # fmt: skip
+                    if inp.start is None and inp.start_ref is None:
+                        errors[w.id] = inp.error
+                        continue
+                    if full:  # the rates (and the fit on them) come from the car's wear loop
+                        inputs[w.id] = inp
+                        fits[w.id], items[w.id] = None, (inp, None, None)
+                        continue
+                    g, note = fsvc.growth_rates(config, inp.radius_m)
+                    fits[w.id] = fsvc.own_fit(inp, g, limits.band)
+                    items[w.id] = (None, g, note)
+                    latest[w.id] = inp.profile_id
+                del bulk
             rows = [] if full else repo.stored_own_fits(s, {w.trainset for w in wheels})
             candidates = candidate_shapes(s, settings)  # the setting, or the fleet's choice
             # the fleet prior needs every wheel's own fit: computed here (≈ 0.5 ms per wheel);
@@ -394,7 +449,11 @@ def run_forecast_job(
         horizon_km=float(request.get("horizon_km") or settings.forecast_horizon_km),
         n_points=fsvc.TRAJECTORY_POINTS, risk=settings.forecast_risk,
     )  # fmt: skip
-    todo = [inputs[wid] for wid in wheel_ids if wid in items and wid not in done]
+    # full mode: the wheels' inputs; screening: the wheels, their inputs read when submitted
+    todo = [
+        (inputs if full else refs)[wid] for wid in wheel_ids if wid in items and wid not in done
+    ]
+    reload = None if full else _Reloader(factory, settings)
     futures: dict[Any, list[int]] = {}
     loop = {"speed_kmh": config.max_speed_kmh}
     if request.get("iterations"):
@@ -457,10 +516,17 @@ def run_forecast_job(
             # of a job of more wheels than FLEET_SAMPLE_WHEELS only those of its fleet
             # sample (the wheels pooled), the others' in their forecast tasks
             sample = fsvc.fleet_sample(items, rows)
+            with factory() as rs:  # the sampled wheels' inputs, read again
+                again = fsvc.load_inputs_bulk(
+                    rs, [refs[wid] for wid in items if wid in sample], settings
+                )
             got = _held_out_records(
-                executor, {wid: it for wid, it in items.items() if wid in sample}, limits.band,
-                prior, factory, job_id, owner, settings, futures,
+                executor,
+                {wid: (again[wid], *items[wid][1:]) for wid in items
+                 if wid in sample and again[wid].start_ref is not None},
+                limits.band, prior, factory, job_id, owner, settings, futures,
             )  # fmt: skip
+            del again
             own_recs.update(got)
             pool, spans = fsvc.fleet_pool(
                 own_recs, [r for r in rows if r[0] in sample and r[0] not in items]
@@ -479,21 +545,23 @@ def run_forecast_job(
                       if executor.local else None)  # fmt: skip
                 f = executor.submit(full_car_group, group, limits, options, loop, cb)
             else:
-                payload = [
-                    (inp, items[inp.wheel_id][1],
-                     fsvc.calibration_for(fits[inp.wheel_id], prior),
-                     own_recs.get(inp.wheel_id), spans.get(inp.wheel_id, (0, 0)))
-                    for inp in group
-                ]  # fmt: skip
+                payload = []
+                for inp in reload.take(group, later):
+                    wid = inp.wheel_id
+                    g = items[wid][1]
+                    if inp.start_ref is not None and inp.profile_id != latest[wid]:
+                        fits[wid] = fsvc.own_fit(inp, g, limits.band)  # measured meanwhile
+                    payload.append((inp, g, fsvc.calibration_for(fits[wid], prior),
+                                    own_recs.get(wid), spans.get(wid, (0, 0))))  # fmt: skip
                 f = executor.submit(forecast_group, payload, limits, options, pool_arg,
                                     candidates, prior, profile,
-                                    {inp.wheel_id: notes[inp.wheel_id] for inp in group
-                                     if notes[inp.wheel_id]})  # fmt: skip
-            futures[f] = [inp.wheel_id for inp in group]
-            for inp in group:  # submitted: only its key is read again (the progress step)
-                keys[inp.wheel_id] = inp.key
-                inputs.pop(inp.wheel_id, None)
-                items.pop(inp.wheel_id, None)
+                                    {w.id: notes[w.id] for w in group if notes[w.id]})  # fmt: skip
+            futures[f] = [w.wheel_id if full else w.id for w in group]
+            for w in group:  # submitted: only its key is read again (the progress step)
+                wid = w.wheel_id if full else w.id
+                keys[wid] = w.key
+                inputs.pop(wid, None)
+                items.pop(wid, None)
             return f
 
         # submitted as results come back (``in_flight``); a submitted group's inputs are
