@@ -852,6 +852,9 @@ def main(argv=None) -> int:
     sizes_ = [int(x) for x in args.trainsets.split(",") if x]
     if any(not 1 <= n <= demo.MAX_TRAINSETS for n in sizes_):
         ap.error(f"--trainsets: each 1 to {demo.MAX_TRAINSETS}")
+    if args.reuse and len(sizes_) != 1:  # (the default list measured a kept 64 000-wheel
+        # fleet three times, labelled 1, 16 and 128 trainsets)
+        ap.error("--reuse measures one kept fleet: give its size, e.g. --trainsets 1000")
     print(f"fleet_scale: {os.cpu_count()} cores, {load()}")
     rows = [one_fleet(n, args) for n in sizes_]
     print("\n" + table(rows))

@@ -20,6 +20,7 @@ resumed job computes only the wheels without one.
 from __future__ import annotations
 
 import contextlib
+import functools
 import logging
 import os
 import socket
@@ -148,8 +149,9 @@ class _Reloader:
     groups still to submit, ``BULK_WHEELS`` at a time in submission order, each dropped once
     its task has it (so the coordinator holds one chunk, not the fleet)."""
 
-    def __init__(self, factory, settings):
+    def __init__(self, factory, settings, lease=None):
         self.factory, self.settings, self.ready = factory, settings, {}
+        self.lease = lease or contextlib.nullcontext  # the job's lease kept while it reads
 
     def take(self, group: list[WheelRef], later) -> list:
         """The inputs of *group*'s wheels (*later*: the groups after it, in order)."""
@@ -160,7 +162,7 @@ class _Reloader:
                     break
                 chunk += g
             chunk = [r for r in chunk if r.id not in self.ready]
-            with self.factory() as rs:
+            with self.lease(), self.factory() as rs:
                 self.ready |= fsvc.load_inputs_bulk(rs, chunk, self.settings)
         return [self.ready.pop(r.id) for r in group]
 
@@ -421,7 +423,10 @@ def run_forecast_job(
                     items[w.id] = (None, g, note)
                     latest[w.id] = inp.profile_id
                 del bulk
-            rows = [] if full else repo.stored_own_fits(s, {w.trainset for w in wheels})
+            # the trainsets' stored own fits (the prior's and the pool's), parsed only for
+            # wheels whose fit this job does not compute
+            trainsets = {w.trainset for w in wheels}
+            rows = [] if full else repo.stored_own_fits_except(s, trainsets, items)
             candidates = candidate_shapes(s, settings)  # the setting, or the fleet's choice
             # the fleet prior needs every wheel's own fit: computed here (≈ 0.5 ms per wheel);
             # the held-out records, which need the prior, are computed on the workers (below)
@@ -453,7 +458,9 @@ def run_forecast_job(
     todo = [
         (inputs if full else refs)[wid] for wid in wheel_ids if wid in items and wid not in done
     ]
-    reload = None if full else _Reloader(factory, settings)
+    lease = functools.partial(_lease_kept, factory, job_id, owner, settings.forecast_lease_s,
+                              len(wheel_ids), loading=False)  # fmt: skip
+    reload = None if full else _Reloader(factory, settings, lease)
     futures: dict[Any, list[int]] = {}
     loop = {"speed_kmh": config.max_speed_kmh}
     if request.get("iterations"):
@@ -516,7 +523,7 @@ def run_forecast_job(
             # of a job of more wheels than FLEET_SAMPLE_WHEELS only those of its fleet
             # sample (the wheels pooled), the others' in their forecast tasks
             sample = fsvc.fleet_sample(items, rows)
-            with factory() as rs:  # the sampled wheels' inputs, read again
+            with lease(), factory() as rs:  # the sampled wheels' inputs, read again
                 again = fsvc.load_inputs_bulk(
                     rs, [refs[wid] for wid in items if wid in sample], settings
                 )
@@ -728,22 +735,26 @@ def job_outcome(n_ok: int, n_failed: int) -> tuple[str, str | None]:
 
 
 @contextlib.contextmanager
-def _lease_kept(factory, job_id: int, owner: str, lease_s: float, n_wheels: int):
+def _lease_kept(
+    factory, job_id: int, owner: str, lease_s: float, n_wheels: int, *, loading: bool = True
+):
     """Renew the job's lease every third of *lease_s* from a thread of its own, with the step
     ``{"phase": "loading"}``, while the block runs: the coordinator's read of the inputs, the
     own fits and the fleet prior take minutes at 64 000 wheels (≈ 2.3 min of inputs alone),
     and a heartbeat older than the lease lets any process's sweep (:func:`recover_stale`)
     re-queue the job under its running coordinator — which then lost the lease, and so did
     the next one. Best effort: a failed beat is logged; a job cancelled or taken meanwhile
-    is noticed by the coordinator's next own beat."""
+    is noticed by the coordinator's next own beat. (*loading* False: the step is left as it
+    is — the reads of the inputs again while the tasks run.)"""
     stop = threading.Event()
     step = {"phase": "loading", "wheel": None, "iteration": None, "n_wheels": n_wheels}
+    values = {"step": step} if loading else {}
 
     def run() -> None:
         while not stop.wait(max(0.05, lease_s / 3.0)):
             try:
                 with factory() as s, writing(s):
-                    held = repo.beat(s, job_id, owner, step=step)
+                    held = repo.beat(s, job_id, owner, **values)
                     s.commit()
                 if not held:
                     return

@@ -526,6 +526,131 @@ def test_a_job_keeps_only_a_window_of_tasks_in_flight_with_the_same_results(
     assert docs["window"] == docs["all at once"]
 
 
+def test_a_screening_job_reads_its_inputs_again_a_chunk_at_a_time(
+    app, settings, fleet, monkeypatch
+):
+    """The coordinator reads a screening job's inputs for the own fits and again, a chunk
+    of wheels at a time, as their tasks are submitted (it never holds more than one chunk of
+    them: ``BULK_WHEELS`` = 6 here, bogies of 4 whole), and the documents equal those of the
+    same what-if job read in one chunk."""
+    from app.schemas.forecasts import ForecastIn
+    from app.services.forecast_jobs import create_job
+
+    most = []
+
+    class Spy(tasks._Reloader):
+        def take(self, group, later):
+            out = super().take(group, later)
+            most.append(len(self.ready) + len(out))
+            return out
+
+    monkeypatch.setattr(tasks, "_Reloader", Spy)
+    body = BODY | {"adopt": False}
+    docs = {}
+    for name, chunk in (("one chunk", 2_000), ("chunks of 6", 6)):
+        monkeypatch.setattr(fsvc, "BULK_WHEELS", chunk)
+        most.clear()
+        with app.state.sessionmaker() as s:
+            job, _ = create_job(s, ForecastIn(**body), None, None)
+            jid = job.id
+        ex = _Window(2)
+        try:
+            assert tasks.run_forecast_job(jid, app.state.sessionmaker, settings, ex) == "partial"
+        finally:
+            ex.shutdown()
+        docs[name] = dict(ex.docs)
+        assert len(most) == 16  # one take per task
+    assert max(most) == 4  # chunks of 6: one bogie (4 wheels) at a time, never 2 (8 > 6)
+    assert len(docs["chunks of 6"]) == 64 and docs["chunks of 6"] == docs["one chunk"]
+
+
+def test_a_wheel_measured_while_its_job_runs_is_forecast_from_its_new_history(app, settings, fleet):
+    """A profile uploaded between the job's own fits and its wheel's task: the task reads
+    the wheel's inputs again, so its forecast starts from the new profile and its stored own
+    fit is the fit of the new history (``own_fit`` of the inputs read after the job), not the
+    one the job computed before the upload."""
+    from datetime import timedelta
+
+    from app.db.models import WheelForecast
+    from app.schemas.forecasts import ForecastIn
+    from app.services.forecast_jobs import create_job
+    from app.services.ingest import UploadMeta, ingest_profile
+    from tests.app.helpers import profile_csv
+
+    with app.state.sessionmaker() as s:
+        wheel = repo.get_wheel_by_key(s, fleet[-3])  # a wheel of the last bogie
+        last = repo.latest_profile(s, wheel.id)
+        when, km = last.measured_at + timedelta(days=9), last.mileage_km + 12_000.0
+        job, _ = create_job(s, ForecastIn(**BODY), None, None)
+        jid, wid, last_id = job.id, wheel.id, last.id
+        car, axle, side = wheel.car, wheel.axle, wheel.side
+    uploaded = []
+
+    class Upload(tasks._Reloader):
+        def take(self, group, later):
+            if not uploaded:  # before the first task: after every own fit of the job
+                quiet = settings.model_copy(update={"forecast_on_upload": False})
+                with app.state.sessionmaker() as s:
+                    meta = UploadMeta(TRAINSET, car, axle, side, when, km)
+                    ingest_profile(s, quiet, data=profile_csv(20, 15.0, seed=99), meta=meta)
+                    uploaded.append(repo.latest_profile(s, wid).id)
+            return super().take(group, later)
+
+    import app.jobs.tasks as mod
+
+    old = mod._Reloader
+    mod._Reloader = Upload
+    ex = _Window(2)
+    try:
+        assert tasks.run_forecast_job(jid, app.state.sessionmaker, settings, ex) == "partial"
+    finally:
+        ex.shutdown()
+        mod._Reloader = old
+    assert ex.docs[wid]["profile_id"] == uploaded[0] != last_id
+    limits = fsvc.limits_of(settings)
+    with app.state.sessionmaker() as s:
+        inp = fsvc.load_inputs(s, s.get(Wheel, wid), settings)
+        stored = s.scalar(select(WheelForecast.own_fit).where(WheelForecast.wheel_id == wid))
+    assert inp.profile_id == uploaded[0] and len(inp.mileage_km) == 4
+    g = fsvc.growth_rates(fsvc.GrowthConfig(speed_kmh=300.0), inp.radius_m)[0]
+    want = fsvc.own_fit_doc(fsvc.own_fit(inp, g, limits.band), None)
+    assert {k: v for k, v in stored.items() if k != "skill"} == want
+
+
+def test_stored_own_fits_except_a_jobs_wheels_are_the_same_rows_unparsed_for_them(
+    app, settings, fleet
+):
+    """``stored_own_fits_except``: the rows of ``stored_own_fits`` in the same order, the
+    same parsed fits for the wheels not skipped, None for the skipped ones, read a few rows
+    at a time (a batch of 3 over 64 stored rows and one without a fit)."""
+    from app.db.models import WheelForecast
+    from app.schemas.forecasts import ForecastIn
+    from app.services.forecast_jobs import create_job
+
+    with app.state.sessionmaker() as s:
+        job, _ = create_job(s, ForecastIn(**BODY), None, None)
+        jid = job.id
+    ex = ThreadExecutor(2)
+    try:
+        assert tasks.run_forecast_job(jid, app.state.sessionmaker, settings, ex) == "partial"
+    finally:
+        ex.shutdown()
+    with app.state.sessionmaker() as s:
+        row = s.scalars(select(WheelForecast)).first()
+        row.own_fit = None
+        s.commit()
+        trainsets = {w.trainset for w in repo.all_wheels(s)}
+        want = repo.stored_own_fits(s, trainsets)
+        skip = {wid for i, (wid, _) in enumerate(want) if i % 3}
+        got = repo.stored_own_fits_except(s, trainsets, skip, batch=3)
+    assert len(want) == 64 and sum(d is None for _, d in want) == 1
+    assert [wid for wid, _ in got] == [wid for wid, _ in want]
+    for (wid, d), (_, have) in zip(want, got, strict=True):
+        assert have == (None if wid in skip else d)
+    kept = [d for wid, d in want if wid not in skip and d is not None]
+    assert sum(d is not None for _, d in got) == len(kept) >= 20
+
+
 def test_the_batch_upsert_keeps_the_rule_of_the_single_one(app, settings, fleet):
     """``store_latest_many`` stores as ``store_latest`` does: a new row inserted, a stored
     row updated, a forecast from an older profile than the stored one's skipped while that

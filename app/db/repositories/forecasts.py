@@ -39,6 +39,7 @@ __all__ = [
     "plan_source_rows",
     "stored_own_fit_texts",
     "stored_own_fits",
+    "stored_own_fits_except",
     "trainset_forecast_rows",
     "update_forecasts",
 ]
@@ -128,6 +129,28 @@ def stored_own_fits(session: Session, trainsets) -> list[tuple[int, dict | None]
             )
         ).all()
     )
+
+
+def stored_own_fits_except(
+    session: Session, trainsets, skip, *, batch: int = 2_000
+) -> list[tuple[int, dict | None]]:
+    """:func:`stored_own_fits` with None instead of the own fit of the wheels in *skip* (a
+    job's wheels, whose fits it computes itself): the same rows in the same order, read
+    *batch* at a time as text and only the others' parsed — a national fleet's 64 000 stored
+    own fits with their held-out records are ≈ 7 kB each parsed (≈ 460 MB at once)."""
+    from sqlalchemy import Text, cast
+
+    from app.db import json_codec
+
+    skip = set(skip)
+    stmt = select(WheelForecast.wheel_id, cast(WheelForecast.own_fit, Text)).where(
+        WheelForecast.trainset.in_(sorted(set(trainsets)))
+    )
+    out: list[tuple[int, dict | None]] = []
+    for wid, text in session.execute(stmt.execution_options(yield_per=batch)):
+        keep = text is not None and wid not in skip
+        out.append((wid, json_codec.loads(text) if keep else None))
+    return out
 
 
 def stored_own_fit_texts(session: Session, trainsets) -> list[tuple[int, str | None]]:
