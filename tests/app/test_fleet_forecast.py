@@ -104,14 +104,15 @@ def test_a_latest_profile_that_cannot_start_is_that_wheels_error():
     assert out.error.startswith("the latest profile cannot start a forecast: ")
 
 
-def _run(app, settings, body) -> int:
+def _run(app, settings, body, ex=None) -> int:
+    """Create a job of *body* and run it on *ex* (2 threads by default), shut down after."""
     from app.schemas.forecasts import ForecastIn
     from app.services.forecast_jobs import create_job
 
     with app.state.sessionmaker() as s:
         job, _ = create_job(s, ForecastIn(**body), None, None)
         jid = job.id
-    ex = ThreadExecutor(2)
+    ex = ex or ThreadExecutor(2)
     try:
         # partial: the wheel without a profile fails, the others succeed (issue 16, item 7)
         assert tasks.run_forecast_job(jid, app.state.sessionmaker, settings, ex) == "partial"
@@ -501,22 +502,14 @@ def test_a_job_keeps_only_a_window_of_tasks_in_flight_with_the_same_results(
     """The coordinator submits a job's forecast tasks as results come back, never more
     than ``in_flight`` (here 3) uncollected at once, and the documents equal those of the
     same what-if job with every task submitted at once (the window larger than the job)."""
-    from app.schemas.forecasts import ForecastIn
-    from app.services.forecast_jobs import create_job
 
     body = BODY | {"adopt": False}  # what-if: the second job reads what the first read
     docs = {}
     for name, window in (("all at once", 10_000), ("window", 3)):
         monkeypatch.setattr(tasks, "IN_FLIGHT_MIN", window)
         monkeypatch.setattr(tasks, "IN_FLIGHT_PER_SLOT", 1)
-        with app.state.sessionmaker() as s:
-            job, _ = create_job(s, ForecastIn(**body), None, None)
-            jid = job.id
         ex = _Window(2)
-        try:
-            assert tasks.run_forecast_job(jid, app.state.sessionmaker, settings, ex) == "partial"
-        finally:
-            ex.shutdown()
+        jid = _run(app, settings, body, ex)
         assert ex.n == 16  # 64 wheels, one bogie (4 wheels) per task
         assert ex.most == min(window, 16), name
         docs[name] = {wid: doc for wid, doc in ex.docs.items()}
@@ -533,8 +526,6 @@ def test_a_screening_job_reads_its_inputs_again_a_chunk_at_a_time(
     of wheels at a time, as their tasks are submitted (it never holds more than one chunk of
     them: ``BULK_WHEELS`` = 6 here, bogies of 4 whole), and the documents equal those of the
     same what-if job read in one chunk."""
-    from app.schemas.forecasts import ForecastIn
-    from app.services.forecast_jobs import create_job
 
     most = []
 
@@ -550,14 +541,8 @@ def test_a_screening_job_reads_its_inputs_again_a_chunk_at_a_time(
     for name, chunk in (("one chunk", 2_000), ("chunks of 6", 6)):
         monkeypatch.setattr(fsvc, "BULK_WHEELS", chunk)
         most.clear()
-        with app.state.sessionmaker() as s:
-            job, _ = create_job(s, ForecastIn(**body), None, None)
-            jid = job.id
         ex = _Window(2)
-        try:
-            assert tasks.run_forecast_job(jid, app.state.sessionmaker, settings, ex) == "partial"
-        finally:
-            ex.shutdown()
+        _run(app, settings, body, ex)
         docs[name] = dict(ex.docs)
         assert len(most) == 16  # one take per task
     assert max(most) == 4  # chunks of 6: one bogie (4 wheels) at a time, never 2 (8 > 6)
@@ -624,17 +609,9 @@ def test_stored_own_fits_except_a_jobs_wheels_are_the_same_rows_unparsed_for_the
     same parsed fits for the wheels not skipped, None for the skipped ones, read a few rows
     at a time (a batch of 3 over 64 stored rows and one without a fit)."""
     from app.db.models import WheelForecast
-    from app.schemas.forecasts import ForecastIn
-    from app.services.forecast_jobs import create_job
 
-    with app.state.sessionmaker() as s:
-        job, _ = create_job(s, ForecastIn(**BODY), None, None)
-        jid = job.id
     ex = ThreadExecutor(2)
-    try:
-        assert tasks.run_forecast_job(jid, app.state.sessionmaker, settings, ex) == "partial"
-    finally:
-        ex.shutdown()
+    _run(app, settings, BODY, ex)
     with app.state.sessionmaker() as s:
         row = s.scalars(select(WheelForecast)).first()
         row.own_fit = None
@@ -742,16 +719,8 @@ def test_larger_tasks_give_the_same_documents_and_records(app, settings, fleet, 
             return _submit(fn, *args)
 
         ex.submit = counting
-        from app.schemas.forecasts import ForecastIn
-        from app.services.forecast_jobs import create_job
 
-        with app.state.sessionmaker() as s:
-            job, _ = create_job(s, ForecastIn(**body), None, None)
-            jid = job.id
-        try:
-            assert tasks.run_forecast_job(jid, app.state.sessionmaker, settings, ex) == "partial"
-        finally:
-            ex.shutdown()
+        jid = _run(app, settings, body, ex)
         counts.append((ex.n_records, sorted(n_forecast)))
         if split == 1:
             packed, packed_docs = _results(app, jid), ex.docs
@@ -770,16 +739,8 @@ def test_a_fleet_jobs_documents_are_compressed_fast_and_read_back_the_same(app, 
     from app.db.models import WheelForecast
 
     ex = _Records(2)
-    from app.schemas.forecasts import ForecastIn
-    from app.services.forecast_jobs import create_job
 
-    with app.state.sessionmaker() as s:
-        job, _ = create_job(s, ForecastIn(**BODY), None, None)
-        jid = job.id
-    try:
-        assert tasks.run_forecast_job(jid, app.state.sessionmaker, settings, ex) == "partial"
-    finally:
-        ex.shutdown()
+    jid = _run(app, settings, BODY, ex)
     got = _results(app, jid)
     with app.state.sessionmaker() as s:
         latest = dict(s.execute(select(WheelForecast.wheel_id, WheelForecast.result)).all())
@@ -863,19 +824,11 @@ def test_documents_encoded_by_the_tasks_are_those_the_coordinator_wrote(app, set
     same JSON text byte for byte and the same columns, and reads back the same documents,
     value for value; a task's encoded document is the text of the reference's dict."""
     from app.db import json_codec
-    from app.schemas.forecasts import ForecastIn
-    from app.services.forecast_jobs import create_job
 
     stored, read = [], []
     for ex in (_Before(2), _Records(2), _Before(2)):  # (the last: the rows stored before
         # the second job, the same fleet prior and stored fits: the first and last agree)
-        with app.state.sessionmaker() as s:
-            job, _ = create_job(s, ForecastIn(**BODY), None, None)
-            jid = job.id
-        try:
-            assert tasks.run_forecast_job(jid, app.state.sessionmaker, settings, ex) == "partial"
-        finally:
-            ex.shutdown()
+        jid = _run(app, settings, BODY, ex)
         stored.append(_stored_texts(app, jid))
         read.append(_results(app, jid))
     (res_old, fc_old), (res_new, fc_new), (res_again, fc_again) = stored
