@@ -367,7 +367,7 @@ def fleet_job(url: str, tmp: Path, dask_workers=(1, 2)) -> dict:
     return out
 
 
-def fleet_job_dask(url: str, tmp: Path, workers: int) -> float:
+def fleet_job_dask(url: str, tmp: Path, workers: int, plain: bool = False) -> float:
     """Wall time of one fleet-wide screening job on a fresh local Dask cluster of *workers*
     processes (one thread each), without the inline runs and warm-up of :func:`fleet_job`
     (at 1 000 trainsets those alone take an hour)."""
@@ -387,8 +387,18 @@ def fleet_job_dask(url: str, tmp: Path, workers: int) -> float:
         session.add(job)
         session.commit()
         jid = job.id
-    cluster = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                       dashboard_address=None, silence_logs=40)  # fmt: skip
+    import dask
+
+    from app.jobs.dask_runner import WORKER_CONFIG
+
+    # the workers as ``wheelpoly worker`` runs them (its WORKER_CONFIG: profiler off, system
+    # monitor every 5 s without disk counters), unless --plain-workers
+    lean = {} if plain else WORKER_CONFIG
+    print(f"  Dask workers' config: {lean or 'dask defaults'}", flush=True)
+    with dask.config.set(lean):
+        cluster = distributed.LocalCluster(n_workers=workers, threads_per_worker=1,
+                                           processes=True, dashboard_address=None,
+                                           silence_logs=40)  # fmt: skip
     with cluster as cl, distributed.Client(cl, set_as_default=False) as c:
         t0 = time.perf_counter()
         assert run_forecast_job(jid, factory, s, DaskExecutor(c)) == "succeeded"
@@ -672,7 +682,7 @@ def one_fleet(n: int, args) -> dict:
                       f"{wall / (64 * n) * 1e3:.1f} ms per wheel; coordinator CPU {cpu:.1f} s "
                       f"[{load()}]", flush=True)  # fmt: skip
         if args.fleet_job == "dask2":
-            wall = fleet_job_dask(url, tmp, 2)
+            wall = fleet_job_dask(url, tmp, 2, plain=args.plain_workers)
             row["fleet_dask2_s"] = wall
             print(f"fleet job on 2 Dask workers (cold workers, no warm-up run): {wall:.1f} s, "
                   f"{wall / (64 * n) * 1e3:.1f} ms per wheel  [{load()}]", flush=True)  # fmt: skip
@@ -846,6 +856,9 @@ def main(argv=None) -> int:
         default=None,
         help="serve another checkout's code (old/new pairs with this script)",
     )
+    ap.add_argument("--plain-workers", action="store_true",
+                    help="--fleet-job dask2 on Dask's default worker config (default: the "
+                         "config `wheelpoly worker` runs, WORKER_CONFIG)")  # fmt: skip
     ap.add_argument("--no-reads", action="store_true",
                     help="skip the health and plan page scenarios")  # fmt: skip
     args = ap.parse_args(argv)

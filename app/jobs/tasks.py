@@ -653,6 +653,8 @@ def _late_tasks(executor, waiting: set, running_since: dict, timeout_s: float) -
     *timeout_s* [s] (the task timeout counts from the task's start, not the job's);
     *running_since* keeps when each was first seen running."""
     now = time.monotonic()
+    for f in [f for f in running_since if f not in waiting]:  # collected: forgotten here too
+        del running_since[f]  # (an in-process future holds its result: a large job's results)
     for f in executor.running(list(waiting)):
         running_since.setdefault(f, now)
     return [f for f in waiting if now - running_since.get(f, now) > timeout_s]

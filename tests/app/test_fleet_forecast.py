@@ -884,3 +884,21 @@ def test_an_encoded_result_is_cheap_to_size_and_pickle():
     assert json_codec.dumps(back) == enc.text
     dask_sizeof = pytest.importorskip("dask.sizeof").sizeof
     assert len(enc.text) <= dask_sizeof(enc) < len(enc.text) + 4_000
+
+
+def test_late_tasks_forgets_the_tasks_already_collected():
+    """``_late_tasks`` keeps the start times of the tasks still waiting only: a collected
+    in-process future holds its result (a large job's results stayed in the coordinator)."""
+    from concurrent.futures import Future
+
+    class Running:
+        @staticmethod
+        def running(futures):
+            return list(futures)
+
+    done, waiting = Future(), {Future(), Future()}
+    since = {done: 0.0}
+    assert tasks._late_tasks(Running(), waiting, since, 1e9) == []
+    assert set(since) == waiting
+    late = tasks._late_tasks(Running(), waiting, {f: -1e12 for f in waiting}, 1.0)
+    assert set(late) == waiting
