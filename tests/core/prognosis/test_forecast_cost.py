@@ -465,6 +465,24 @@ def test_oor_basis_equals_the_cosines_to_rounding():
         assert np.abs(new.basis - old.basis).max() <= 2e-13 * np.abs(old.basis).max()
 
 
+def _fleets_agree(new, old, *, crossings_km=None) -> int:
+    """Every forecast of *new* equals *old*'s within 1e-12 relative with every level equal
+    (and, with *crossings_km*, every threshold crossed in both or neither, within it);
+    returns how many wheels cross their last threshold."""
+    crossed = 0
+    for key in new:
+        _same(_raw(new[key]), _raw(old[key]), key, rel=1e-12)
+        t_new, t_old = new[key].trajectory, old[key].trajectory
+        assert np.array_equal(t_new.level_db, t_old.level_db)
+        if crossings_km is not None:
+            for a, b in zip(new[key].thresholds, old[key].thresholds, strict=True):
+                assert (a.distance_km is None) == (b.distance_km is None)
+                if a.distance_km is not None:
+                    assert abs(a.distance_km - b.distance_km) <= crossings_km
+        crossed += new[key].thresholds[-1].distance_km is not None
+    return crossed
+
+
 def test_fleet_forecasts_with_the_cosine_basis_agree_to_1e_12(histories, monkeypatch):
     """The whole forecast with the OOR basis by cosines (as before): every number within
     1e-12 relative (the EN 15313 crossings, the OOR trajectory), every level equal."""
@@ -472,13 +490,7 @@ def test_fleet_forecasts_with_the_cosine_basis_agree_to_1e_12(histories, monkeyp
     with monkeypatch.context() as m:
         _old(m, basis=True)
         old = _fleet(histories, shapes=True)
-    crossed = 0
-    for key in new:
-        _same(_raw(new[key]), _raw(old[key]), key, rel=1e-12)
-        t_new, t_old = new[key].trajectory, old[key].trajectory
-        assert np.array_equal(t_new.level_db, t_old.level_db)
-        crossed += new[key].thresholds[-1].distance_km is not None
-    assert crossed >= 3
+    assert _fleets_agree(new, old) >= 3
 
 
 @pytest.mark.parametrize("tracks", [1, 3])
@@ -752,17 +764,7 @@ def test_fleet_forecasts_with_the_product_before_agree_to_rounding(histories, mo
         m.setattr(fmod, "oor_of_offsets", _old_oor_of_offsets)
         m.setattr(fmod, "oor_basis", _numpy_basis)
         old = _fleet(histories, shapes=True)
-    crossed = 0
-    for key in new:
-        _same(_raw(new[key]), _raw(old[key]), key, rel=1e-12)
-        t_new, t_old = new[key].trajectory, old[key].trajectory
-        assert np.array_equal(t_new.level_db, t_old.level_db)
-        for a, b in zip(new[key].thresholds, old[key].thresholds, strict=True):
-            assert (a.distance_km is None) == (b.distance_km is None)
-            if a.distance_km is not None:
-                assert abs(a.distance_km - b.distance_km) <= 1e-3  # 1 m
-        crossed += new[key].thresholds[-1].distance_km is not None
-    assert crossed >= 3
+    assert _fleets_agree(new, old, crossings_km=1e-3) >= 3  # crossings within 1 m
 
 
 @pytest.mark.parametrize("tracks", [1, 3])
