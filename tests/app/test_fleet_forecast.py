@@ -614,13 +614,14 @@ def test_stored_own_fits_except_a_jobs_wheels_are_the_same_rows_unparsed_for_the
     _run(app, settings, BODY, ex)
     with app.state.sessionmaker() as s:
         row = s.scalars(select(WheelForecast)).first()
-        row.own_fit = None
+        row.own_fit, cleared = None, row.wheel_id
         s.commit()
         trainsets = {w.trainset for w in repo.all_wheels(s)}
         want = repo.stored_own_fits(s, trainsets)
         skip = {wid for i, (wid, _) in enumerate(want) if i % 3}
         got = repo.stored_own_fits_except(s, trainsets, skip, batch=3)
-    assert len(want) == 64 and sum(d is None for _, d in want) == 1
+    # (a wheel whose fit was impossible has no own fit either: PostgreSQL's first row may be it)
+    assert len(want) == 64 and dict(want)[cleared] is None and sum(d is None for _, d in want) <= 2
     assert [wid for wid, _ in got] == [wid for wid, _ in want]
     for (wid, d), (_, have) in zip(want, got, strict=True):
         assert have == (None if wid in skip else d)
