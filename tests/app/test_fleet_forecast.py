@@ -622,6 +622,7 @@ def test_stored_own_fits_except_a_jobs_wheels_are_the_same_rows_unparsed_for_the
         got = repo.stored_own_fits_except(s, trainsets, skip, batch=3)
     # (a wheel whose fit was impossible has no own fit either: PostgreSQL's first row may be it)
     assert len(want) == 64 and dict(want)[cleared] is None and sum(d is None for _, d in want) <= 2
+    want = sorted(want, key=lambda r: r[0])  # by wheel id (the heap's order moves)
     assert [wid for wid, _ in got] == [wid for wid, _ in want]
     for (wid, d), (_, have) in zip(want, got, strict=True):
         assert have == (None if wid in skip else d)

@@ -135,7 +135,8 @@ def stored_own_fits_except(
     session: Session, trainsets, skip, *, batch: int = 2_000
 ) -> list[tuple[int, dict | None]]:
     """:func:`stored_own_fits` with None instead of the own fit of the wheels in *skip* (a
-    job's wheels, whose fits it computes itself): the same rows in the same order, read
+    job's wheels, whose fits it computes itself): the same rows, by wheel id (PostgreSQL's
+    heap order moved with every UPDATE, and the fleet prior's sums with it), read
     *batch* at a time as text and only the others' parsed — a national fleet's 64 000 stored
     own fits with their held-out records are ≈ 7 kB each parsed (≈ 460 MB at once)."""
     from sqlalchemy import Text, cast
@@ -143,8 +144,10 @@ def stored_own_fits_except(
     from app.db import json_codec
 
     skip = set(skip)
-    stmt = select(WheelForecast.wheel_id, cast(WheelForecast.own_fit, Text)).where(
-        WheelForecast.trainset.in_(sorted(set(trainsets)))
+    stmt = (
+        select(WheelForecast.wheel_id, cast(WheelForecast.own_fit, Text))
+        .where(WheelForecast.trainset.in_(sorted(set(trainsets))))
+        .order_by(WheelForecast.wheel_id)  # the prior's sums in one order, whatever the heap's
     )
     out: list[tuple[int, dict | None]] = []
     for wid, text in session.execute(stmt.execution_options(yield_per=batch)):
