@@ -246,6 +246,32 @@ def _cached_band_amplitudes(
             out[p.id] = order_amplitudes.band(b, band)
         else:
             rest.append(p)
+    out |= _json_band_amplitudes(session, rest, band, lambda p: p.__dict__.get("analysis"))
+    return out
+
+
+def _row_band_amplitudes(session: Session, rows, band: tuple[int, int]) -> dict:
+    """:func:`_cached_band_amplitudes` of plain profile rows
+    (``repo.input_rows_of_wheels``: their ``order_amplitudes_um`` read with them)."""
+    out: dict[int, np.ndarray | None] = {}
+    rest = []
+    if 1 <= band[0] <= band[1]:
+        for r in rows:
+            if (b := r.order_amplitudes_um) is not None:
+                out[r.id] = order_amplitudes.band(b, band)
+            else:
+                rest.append(r)
+    else:
+        rest = list(rows)
+    out |= _json_band_amplitudes(session, rest, band, lambda r: None)
+    return out
+
+
+def _json_band_amplitudes(session: Session, rest, band: tuple[int, int], loaded) -> dict:
+    """Profile id → band amplitudes of the profiles *rest* (``id``, ``content_hash``) read
+    from their analysis JSON: from the cache, the analysis *loaded(p)* already holds (None:
+    none), or one query of the missing analyses per ``_ANALYSES_CHUNK`` (parsed)."""
+    out: dict[int, np.ndarray | None] = {}
     missing: dict[int, tuple] = {}
     with _band_lock:
         for p in rest:
@@ -253,7 +279,7 @@ def _cached_band_amplitudes(
             if key in _BAND_CACHE:
                 _BAND_CACHE.move_to_end(key)
                 out[p.id] = _BAND_CACHE[key]
-            elif (a := p.__dict__.get("analysis")) is not None:  # loaded (e.g. the upload's)
+            elif (a := loaded(p)) is not None:  # loaded (e.g. the upload's)
                 out[p.id] = _band_amplitudes(a, band)
                 _remember(key, out[p.id])
             else:
@@ -456,14 +482,16 @@ def _load_inputs_chunk(
     band = (s.order_band_low, s.order_band_high)
     ids = [w.id for w in wheels]
     since = repo.last_reprofiling_mileages(session, ids)
-    by_wheel: dict[int, list[Profile]] = {}
-    for p in repo.active_profiles_of_wheels(session, ids, options=_PROFILE_COLUMNS):
+    # plain rows of the columns read (``repo.INPUT_COLUMNS``), not ORM objects: building ≈ 7
+    # Profile objects per wheel was most of this read's CPU (the job reads it twice)
+    by_wheel: dict[int, list] = {}
+    for p in repo.input_rows_of_wheels(session, ids):
         rp = since.get(p.wheel_id)
         if rp is None or p.mileage_km >= rp:
             by_wheel.setdefault(p.wheel_id, []).append(p)
-    amps = _cached_band_amplitudes(session, [p for ps in by_wheel.values() for p in ps], band)
+    amps = _row_band_amplitudes(session, [p for ps in by_wheel.values() for p in ps], band)
     out: dict[int, WheelInputs] = {}
-    latest: dict[int, Profile] = {}
+    latest: dict[int, Any] = {}
     for w in wheels:
         inputs, last = _history(w, by_wheel.get(w.id, []), since.get(w.id), amps, s)
         out[w.id] = inputs

@@ -232,3 +232,92 @@ def test_an_upload_writes_the_column(client, auth, app):
         assert len(blob) == 8 * max(o["order"] for o in p.analysis["orders"])
         for band in ((10, 30), (1, 40), (20, 20)):
             assert _same(oa.band(blob, band), _json_reading(p.analysis, band))
+
+
+def _bulk_from_orm(session, wheels, s):
+    """The bulk read as it was before plain rows (helper coord17): the wheels' active
+    Profile ORM objects (``load_only`` of the columns read), their band amplitudes by
+    ``_cached_band_amplitudes``, each history by ``_history`` and its start reference."""
+    from sqlalchemy.orm import load_only
+
+    band = (s.order_band_low, s.order_band_high)
+    cols = load_only(
+        Profile.id, Profile.wheel_id, Profile.measured_at, Profile.mileage_km, Profile.radius_m,
+        Profile.spacing_mm, Profile.content_hash, Profile.samples_uri, Profile.band_max_level_db,
+        Profile.band_max_order, Profile.oor_mm, Profile.order_amplitudes_um,
+    )  # fmt: skip
+    ids = [w.id for w in wheels]
+    since = repo.last_reprofiling_mileages(session, ids)
+    by_wheel = {}
+    for p in repo.active_profiles_of_wheels(session, ids, options=(cols,)):
+        rp = since.get(p.wheel_id)
+        if rp is None or p.mileage_km >= rp:
+            by_wheel.setdefault(p.wheel_id, []).append(p)
+    amps = fsvc._cached_band_amplitudes(session, [p for v in by_wheel.values() for p in v], band)
+    out, latest = {}, {}
+    for w in wheels:
+        out[w.id], last = fsvc._history(w, by_wheel.get(w.id, []), since.get(w.id), amps, s)
+        if last is not None:
+            latest[w.id] = last
+    blobs = repo.profile_blobs(session, [p.id for p in latest.values() if not p.samples_uri])
+    url = s.effective_samples_url
+    for wid, p in latest.items():
+        ref = fsvc.StartRef(
+            profile_id=p.id, samples_uri=p.samples_uri, samples_url=url if p.samples_uri else None,
+            blob=blobs.get(p.id), spacing_mm=float(p.spacing_mm), radius_m=float(p.radius_m),
+        )  # fmt: skip
+        out[wid] = __import__("dataclasses").replace(out[wid], start_ref=ref)
+    return out
+
+
+@pytest.mark.parametrize("band", [None, (22, 22), (35, 45)])
+def test_bulk_inputs_from_plain_rows_equal_those_from_orm_profiles(app, settings, fleet, band):
+    """``load_inputs_bulk`` reads plain rows (``repo.input_rows_of_wheels``); every field of
+    every wheel's inputs equals the ORM reading's (kept above) — values, types, dtypes and
+    the start reference — on the fixture's fleet (a re-profiled wheel, a wheel without
+    profiles, null and missing band orders, a NULL column) with a withdrawn latest profile,
+    a withdrawn middle one, a wheel whose every profile is withdrawn and an in-row blob."""
+    import dataclasses
+
+    if band is not None:
+        settings = settings.model_copy(update={"order_band_low": band[0],
+                                               "order_band_high": band[1]})  # fmt: skip
+    with app.state.sessionmaker() as s:
+        now = datetime(2026, 12, 1, tzinfo=UTC)
+        ps = repo.list_profiles(s, repo.get_wheel_by_key(s, fleet[5]).id)
+        ps[-1].withdrawn_at = now  # the latest withdrawn: the one before starts
+        repo.list_profiles(s, repo.get_wheel_by_key(s, fleet[6]).id)[1].withdrawn_at = now
+        for p in repo.list_profiles(s, repo.get_wheel_by_key(s, fleet[7]).id):
+            p.withdrawn_at = now
+        last = repo.latest_profile(s, repo.get_wheel_by_key(s, fleet[8]).id)
+        last.samples = oa.encode({}) or b"\x00"  # an in-row blob (its bytes are not decoded)
+        last.samples_uri = None
+        s.commit()
+    fsvc._BAND_CACHE.clear()
+    with app.state.sessionmaker() as s:
+        wheels = repo.all_wheels(s)
+        got = fsvc.load_inputs_bulk(s, wheels, settings)
+    fsvc._BAND_CACHE.clear()
+    with app.state.sessionmaker() as s:
+        want = _bulk_from_orm(s, repo.all_wheels(s), settings)
+    assert list(got) == list(want)
+    kinds = set()
+    for wid, w in want.items():
+        g = got[wid]
+        for f in dataclasses.fields(fsvc.WheelInputs):
+            a, b = getattr(g, f.name), getattr(w, f.name)
+            if isinstance(b, np.ndarray):
+                assert (a.dtype, a.shape, a.tobytes()) == (b.dtype, b.shape, b.tobytes())
+            else:
+                assert type(a) is type(b) and a == b, (w.key, f.name)
+        for m_got, m_want in zip(g.measured, w.measured, strict=True):
+            assert [type(v) for v in m_got.values()] == [type(v) for v in m_want.values()]
+        assert type(g.radius_m) is float and all(type(x) is float for x in g.mileage_km)
+        if w.key == fleet[7] or w.error:
+            kinds.add("no profile")
+        if w.start_ref is not None and w.start_ref.blob is not None:
+            kinds.add("in-row")
+    # (35, 45): past the analysed orders, no wheel has a profile to start from
+    assert kinds == ({"no profile"} if band == (35, 45) else {"no profile", "in-row"})
+    if band is None:  # the withdrawn latest left out: 2 of its 3 profiles
+        assert [len(got[w.id].mileage_km) for w in wheels if w.key == fleet[5]] == [2]

@@ -16,6 +16,7 @@ __all__ = [
     "get_by_hash",
     "get_profile",
     "get_profile_by_hash",
+    "input_rows_of_wheels",
     "latest_profile",
     "list_profiles",
     "order_amplitudes_of_profiles",
@@ -114,6 +115,31 @@ def active_profiles_of_wheels(session: Session, wheel_ids, *, options=()) -> lis
         out += session.scalars(
             stmt.order_by(Profile.wheel_id, Profile.mileage_km, Profile.measured_at)
         )
+    return out
+
+
+#: The profile columns a forecast's inputs read (``app.services.forecasts``): the history's
+#: mileages, times, key figures and band amplitudes, and where the latest one's samples are.
+INPUT_COLUMNS = (
+    Profile.id, Profile.wheel_id, Profile.measured_at, Profile.mileage_km, Profile.radius_m,
+    Profile.spacing_mm, Profile.content_hash, Profile.samples_uri, Profile.band_max_level_db,
+    Profile.band_max_order, Profile.oor_mm, Profile.order_amplitudes_um,
+)  # fmt: skip
+
+
+def input_rows_of_wheels(session: Session, wheel_ids) -> list:
+    """The :data:`INPUT_COLUMNS` of the active profiles of many wheels as plain rows (named
+    like the columns; no ORM objects), in the order of :func:`active_profiles_of_wheels`:
+    by wheel, mileage, then time (one query per 2 000 wheels)."""
+    from app.db.repositories.wheels import _chunks
+
+    out: list = []
+    for chunk in _chunks(wheel_ids):
+        out += session.execute(
+            select(*INPUT_COLUMNS)
+            .where(Profile.wheel_id.in_(chunk), Profile.withdrawn_at.is_(None))
+            .order_by(Profile.wheel_id, Profile.mileage_km, Profile.measured_at)
+        ).all()
     return out
 
 
