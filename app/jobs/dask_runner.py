@@ -27,7 +27,14 @@ import time
 
 from app.jobs.runner import SMALL_JOB_PRIORITY, ExecutorUnavailable, InlineRunner, PriorityView
 
-__all__ = ["WORKER_CONFIG", "DaskExecutor", "DaskRunner", "SchedulerUnavailable", "worker_environ"]
+__all__ = [
+    "WORKER_CONFIG",
+    "WORKER_MALLOC",
+    "DaskExecutor",
+    "DaskRunner",
+    "SchedulerUnavailable",
+    "worker_environ",
+]
 
 #: Dask settings of the workers ``wheelpoly worker`` starts (each a default: a value set in
 #: the environment wins). A forecast task runs seconds of numpy on the worker's one thread;
@@ -36,10 +43,27 @@ __all__ = ["WORKER_CONFIG", "DaskExecutor", "DaskRunner", "SchedulerUnavailable"
 #: system monitor, disk counters included) — time-based work that also takes the GIL from
 #: the task at each /proc read; measured in docs/decisions/fleet.md ("Results encoded on
 #: the workers"). The memory monitor (spilling, pausing, the nanny's restart) is unchanged.
+#:
+#: The worker processes' glibc allocator: Dask's nanny starts each worker with
+#: ``MALLOC_TRIM_THRESHOLD_=65536`` (``distributed.nanny.pre-spawn-environ``), so that freed
+#: memory goes back to the system at once. Setting it also freezes glibc's mmap threshold at
+#: 128 kB (``mallopt(3)``: any of these settings disables the dynamic threshold), so every
+#: array above 128 kB — a forecast's order × angle matrices are 0.9 MB — was a fresh
+#: ``mmap``, zero-filled page by page and unmapped when freed: ≈ 220 page faults and ≈ 0.7 ms
+#: of kernel CPU per wheel (docs/decisions/fleet.md, "The workers' allocator"). The workers
+#: now keep blocks under 32 MiB in the heap (glibc's own dynamic ceiling on 64-bit) and give
+#: back a free heap top above 64 MiB (twice it, as the dynamic rule does).
+WORKER_MALLOC = {
+    "MALLOC_MMAP_THRESHOLD_": 32 * 2**20,
+    "MALLOC_TRIM_THRESHOLD_": 64 * 2**20,
+}
+_PRE_SPAWN = "distributed.nanny.pre-spawn-environ."
+
 WORKER_CONFIG = {
     "distributed.worker.profile.enabled": False,
     "distributed.admin.system-monitor.interval": "5s",
     "distributed.admin.system-monitor.disk": False,
+    **{_PRE_SPAWN + name: value for name, value in WORKER_MALLOC.items()},
 }
 
 
@@ -48,6 +72,9 @@ def worker_environ(environ) -> dict[str, str]:
     names: ``DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED``)."""
     out = dict(environ)
     for key, value in WORKER_CONFIG.items():
+        if key.startswith(_PRE_SPAWN):  # the worker's own variables (dask's environ names
+            out.setdefault(key[len(_PRE_SPAWN) :], str(value))  # would lose their case)
+            continue
         name = "DASK_" + "__".join(k.upper().replace("-", "_") for k in key.split("."))
         out.setdefault(name, str(value))
     return out

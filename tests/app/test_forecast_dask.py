@@ -208,6 +208,53 @@ def test_wheelpoly_worker_sets_the_lean_worker_settings_unless_given():
     assert dask.config.get("distributed.worker.profile.enabled", config=cfg) is False
     assert dask.config.get("distributed.admin.system-monitor.interval", config=cfg) == "5s"
     assert dask.config.get("distributed.admin.system-monitor.disk", config=cfg) is True
+    # the allocator's settings are the worker process's own variables (case kept)
+    assert env["MALLOC_MMAP_THRESHOLD_"] == str(32 * 2**20)
+    assert env["MALLOC_TRIM_THRESHOLD_"] == str(64 * 2**20)
+    assert worker_environ({"MALLOC_TRIM_THRESHOLD_": "1"})["MALLOC_TRIM_THRESHOLD_"] == "1"
+    assert not any(k.startswith("DASK_DISTRIBUTED__NANNY") for k in env)
     assert set(WORKER_CONFIG) == {"distributed.worker.profile.enabled",
                                   "distributed.admin.system-monitor.interval",
-                                  "distributed.admin.system-monitor.disk"}  # fmt: skip
+                                  "distributed.admin.system-monitor.disk",
+                                  "distributed.nanny.pre-spawn-environ.MALLOC_MMAP_THRESHOLD_",
+                                  "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_",
+                                  }  # fmt: skip
+
+
+_FAULTS = """
+import resource, numpy as np
+a = np.ones(120_000)  # (0.96 MB, above glibc's initial 128 kB mmap threshold)
+del a
+before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+for _ in range(200):
+    a = np.ones(120_000)
+    del a
+print(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)
+"""
+
+
+def _minor_faults(env: dict[str, str]) -> int:
+    import os
+    import subprocess
+    import sys
+
+    base = {k: v for k, v in os.environ.items() if not k.startswith("MALLOC_")}
+    out = subprocess.run([sys.executable, "-c", _FAULTS], env=base | env, check=True,
+                         capture_output=True, text=True)  # fmt: skip
+    return int(out.stdout)
+
+
+def test_the_workers_allocator_reuses_large_blocks_instead_of_mapping_each_anew():
+    """Dask's nanny default (``MALLOC_TRIM_THRESHOLD_=65536``) freezes glibc's mmap threshold
+    at 128 kB: each 0.96 MB array is a new mapping, zero-filled page by page (≥ 235 minor
+    faults for its 4 kB pages); with :data:`WORKER_MALLOC` the freed block is reused from the
+    heap. 200 allocations: ≥ 200 × 200 faults against fewer than one array's pages in all."""
+    import dask
+
+    from app.jobs.dask_runner import WORKER_MALLOC
+
+    dasks = {k: str(v) for k, v in dask.config.get("distributed.nanny.pre-spawn-environ").items()
+             if k.startswith("MALLOC_")}  # fmt: skip
+    ours = {k: str(v) for k, v in WORKER_MALLOC.items()}
+    assert _minor_faults(dasks) >= 200 * 200
+    assert _minor_faults(ours) < 235
