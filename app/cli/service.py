@@ -1,5 +1,5 @@
-"""CLI commands of the service: ``serve [--demo]``, ``db upgrade``, ``keys create``,
-``samples collect``.
+"""CLI commands of the service: ``serve [--demo]``, ``run-jobs``, ``db upgrade``,
+``keys create``, ``samples collect``.
 
 Settings come from the environment (``WHEELPOLY_*``, see app.core.config); options here
 override the data directory, host and port.
@@ -206,6 +206,60 @@ def serve(
     os.environ["WHEELPOLY_MIGRATE_ON_STARTUP"] = "0"
     uvicorn.run("app.main:create_app", factory=True, host=host, port=port, workers=workers,
                 log_level="info", proxy_headers=False)  # fmt: skip
+
+
+@cli.command("run-jobs")
+def run_jobs(
+    data_dir: Annotated[
+        Path | None, typer.Option(help="Data directory (default WHEELPOLY_DATA_DIR).")
+    ] = None,
+    database_url: Annotated[
+        str | None, typer.Option(help="Database URL (default WHEELPOLY_DATABASE_URL).")
+    ] = None,
+    poll_s: Annotated[
+        float | None,
+        typer.Option(help="Seconds between two looks at the queue (default a third of "
+                     "WHEELPOLY_FORECAST_LEASE_S)."),
+    ] = None,
+) -> None:  # fmt: skip
+    """Run forecast jobs without serving HTTP (until Ctrl-C or SIGTERM).
+
+    For service processes started with WHEELPOLY_RUN_JOBS=false: they accept jobs and leave
+    them queued; this process claims them (in its threads, or on WHEELPOLY_DASK_SCHEDULER),
+    so a national fleet's job does not share the memory of the processes serving reads. Any
+    number may run: a job is claimed by one. On a stop it finishes the jobs it runs."""
+    import signal
+    import threading
+
+    from app.db.session import make_engine, make_sessionmaker
+    from app.jobs.runner import run_jobs_until
+    from app.main import startup_failure
+
+    if poll_s is not None and not (0.05 <= poll_s <= 3600):
+        fail(f"--poll-s {poll_s:g}: give 0.05 to 3600 seconds")
+    settings = _settings(data_dir, database_url, run_jobs=True)
+    url = settings.effective_database_url
+    try:
+        if settings.migrate_on_startup:
+            from app.db.migrate import upgrade
+
+            upgrade(url)
+        engine = make_engine(url)
+        with engine.connect():
+            pass
+    except Exception as exc:
+        fail(startup_failure(url, exc))
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    where = settings.dask_scheduler or f"{settings.forecast_workers} threads in this process"
+    print(f"running forecast jobs of {_shown_url(url)} on {where}; Ctrl-C stops",
+          file=sys.stderr, flush=True)  # fmt: skip
+    try:
+        run_jobs_until(make_sessionmaker(engine), settings, stop, poll_s)
+    finally:
+        engine.dispose()
+    print("stopped: no job is running here", file=sys.stderr, flush=True)
 
 
 @db_app.command("upgrade")

@@ -31,6 +31,15 @@ class Settings(BaseSettings):
     dask_scheduler: str | None = Field(
         None, description="Dask scheduler address (tcp://host:8786) for forecast jobs."
     )
+    run_jobs: bool = Field(
+        True,
+        description="Whether this process runs forecast jobs (their coordinators; the tasks "
+        "run in its threads or on `dask_scheduler`). `false`: a process that serves reads and "
+        "uploads only — the jobs it accepts stay queued until a process that runs jobs takes "
+        "them (`wheelpoly run-jobs`, or a service process with `true`), so a national "
+        "fleet's job (≈ 770 MB of coordinator at 64 000 wheels) never shares a process, its "
+        "memory and its GIL with the health snapshot and the request threads.",
+    )
     dask_connect_timeout_s: float = Field(
         5.0,
         gt=0,

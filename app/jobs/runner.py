@@ -9,7 +9,11 @@ is older than the lease (once; failed on a second interruption) and submits queu
 
 Runners: :class:`InlineRunner` (threads in the service) and
 :class:`app.jobs.dask_runner.DaskRunner` (``WHEELPOLY_DASK_SCHEDULER``); both run the same
-coordinator, only the executor of the per-bogie tasks differs.
+coordinator, only the executor of the per-bogie tasks differs. A process with
+``WHEELPOLY_RUN_JOBS=false`` has a :class:`QueueRunner`: it accepts jobs and leaves them queued
+for a process that runs them (``wheelpoly run-jobs``: :func:`run_jobs_until`), so the
+coordinator of a national fleet's job does not share the memory and the GIL of the processes
+that serve reads and uploads.
 
 Two lanes (issue 16, item 9: "keep small jobs moving"): a job whose estimated worker time
 (:func:`app.services.forecast_jobs.stored_job_cost_s`) is at most ``small_job_cost_s`` runs in
@@ -375,8 +379,37 @@ class InlineRunner:
             executor.shutdown()
 
 
+class QueueRunner:
+    """The runner of a process that runs no jobs (``settings.run_jobs`` false): a job it is
+    given stays queued (committed by the route) for the sweep of a process that runs jobs
+    (``wheelpoly run-jobs``); it neither claims, sweeps nor re-queues anything."""
+
+    name = "queue"
+
+    def __init__(self, session_factory: sessionmaker | None = None, settings=None):
+        self.settings = settings
+
+    def submit(self, job_id: int) -> None:
+        """Nothing: the job's row, committed ``queued``, is the hand-over."""
+
+    def readiness(self) -> str | None:
+        return None
+
+    def start_sweeping(self, interval_s: float | None = None) -> None:
+        """Nothing: a process that runs jobs sweeps the queue."""
+
+    def stop_sweeping(self) -> None:
+        pass
+
+    def shutdown(self) -> None:
+        pass
+
+
 def make_runner(session_factory: sessionmaker, settings) -> JobRunner:
-    """The Dask runner when ``settings.dask_scheduler`` is set, else the in-process one."""
+    """:class:`QueueRunner` when ``settings.run_jobs`` is false; else the Dask runner when
+    ``settings.dask_scheduler`` is set, else the in-process one."""
+    if not getattr(settings, "run_jobs", True):
+        return QueueRunner(session_factory, settings)
     if settings.dask_scheduler:
         from app.jobs.dask_runner import DaskRunner
 
@@ -393,3 +426,21 @@ def recover_interrupted(session: Session, lease_s: float = 30.0) -> list[int]:
 
     session.commit()
     return recover_stale(_sm(bind=session.get_bind()), lease_s)
+
+
+def run_jobs_until(session_factory: sessionmaker, settings, stop: threading.Event,
+                   interval_s: float | None = None) -> None:  # fmt: skip
+    """Run this process as a job runner (``wheelpoly run-jobs``) until *stop* is set: the
+    runner of *settings* (in-process or Dask; ``run_jobs`` is implied) sweeps the queue now
+    and every *interval_s* (default a third of the lease), claims what is queued and
+    re-queues what another process left stale; on *stop* it stops taking jobs and waits for
+    the jobs it runs (their leases keep them from being taken over meanwhile)."""
+    if not settings.run_jobs:
+        settings = settings.model_copy(update={"run_jobs": True})
+    runner = make_runner(session_factory, settings)
+    runner.start_sweeping(interval_s)
+    try:
+        stop.wait()
+    finally:
+        runner.stop_sweeping()
+        runner.shutdown()

@@ -1,0 +1,85 @@
+"""A process that serves reads and uploads only (``WHEELPOLY_RUN_JOBS=false``) and one that
+runs the jobs (``wheelpoly run-jobs``: ``runner.run_jobs_until``), issue 17: a national
+fleet's job (≈ 770 MB of coordinator at 64 000 wheels) must not share the memory of the
+process holding the health snapshot."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import pytest
+from fastapi.testclient import TestClient
+from typer.testing import CliRunner
+
+from app.db.models import ForecastJob
+from tests.app.fleet_helpers import load_fleet
+
+pytestmark = pytest.mark.committed  # the job-running "process" has sessions of its own
+
+
+def _wait(predicate, what: str, timeout_s: float = 120.0):
+    """Wait on a state, not on a time (the bound only stops a hung test)."""
+    deadline = time.monotonic() + timeout_s
+    while not (value := predicate()):
+        assert time.monotonic() < deadline, f"still waiting for {what}"
+        time.sleep(0.05)
+    return value
+
+
+def _status(factory, jid: int) -> str:
+    with factory() as s:
+        return s.get(ForecastJob, jid).status
+
+
+def test_a_process_without_jobs_leaves_them_queued_for_the_one_that_runs_them(app, settings, keys):
+    from app.db.session import make_engine, make_sessionmaker
+    from app.jobs.runner import QueueRunner, run_jobs_until
+    from app.main import create_app
+
+    app.state.runner.stop_sweeping()  # (the fixture's service, for the keys: runs no job here)
+    web = create_app(settings.model_copy(update={"run_jobs": False, "migrate_on_startup": False}))
+    wheels = load_fleet(web.state.sessionmaker, settings)[:3]
+    try:
+        with TestClient(web) as c:
+            assert isinstance(web.state.runner, QueueRunner)
+            ready = c.get("/readyz")
+            assert ready.status_code == 200 and ready.json()["runner"] == "queue"
+            r = c.post("/api/v1/forecasts", json={"wheels": wheels, "speed_kmh": 300},
+                       headers={"X-API-Key": keys["planner"]})  # fmt: skip
+            assert r.status_code == 202, r.text
+            jid = r.json()["id"]
+            assert r.json()["status"] == "queued"
+            time.sleep(0.5)  # nothing in this process takes it
+            got = c.get(f"/api/v1/forecasts/{jid}", headers={"X-API-Key": keys["reader"]})
+            assert got.json()["status"] == "queued" and got.json()["n_done"] == 0
+
+            engine = make_engine(settings.effective_database_url)  # the other process's
+            factory, stop = make_sessionmaker(engine), threading.Event()
+            runner = threading.Thread(
+                target=run_jobs_until, args=(factory, settings, stop, 0.2), daemon=True
+            )
+            runner.start()
+            try:
+                _wait(lambda: _status(factory, jid) in ("succeeded", "partial", "failed"),
+                      "the job run by the job-running process")  # fmt: skip
+            finally:
+                stop.set()
+                runner.join(60)
+                engine.dispose()
+            assert not runner.is_alive()
+            body = c.get(f"/api/v1/forecasts/{jid}", headers={"X-API-Key": keys["reader"]}).json()
+            assert body["status"] == "succeeded", body
+            assert body["n_done"] == 3 and len(body["results"]) == 3
+    finally:
+        web.state.engine.dispose()
+
+
+def test_run_jobs_refuses_a_bad_poll_interval_and_a_bad_setting(monkeypatch):
+    from app.cli import cli
+
+    r = CliRunner().invoke(cli, ["run-jobs", "--poll-s", "0"])
+    assert r.exit_code != 0 and "--poll-s 0" in r.output
+    monkeypatch.setenv("WHEELPOLY_FORECAST_LEASE_S", "-1")
+    r = CliRunner().invoke(cli, ["run-jobs"])
+    assert r.exit_code != 0 and "WHEELPOLY_FORECAST_LEASE_S" in r.output
