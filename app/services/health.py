@@ -30,6 +30,7 @@ from datetime import date
 from types import SimpleNamespace
 from typing import Any
 
+import numpy as np
 from sqlalchemy.orm import Session
 
 from app.core.config import Settings
@@ -88,9 +89,74 @@ def _en15313_message(name: str, value, limit, ok: bool) -> str:
     )
 
 
-def _profile_reasons(p: Profile, s: Settings) -> list[dict[str, Any]]:
+def column_band_maximum(row, low: int, high: int) -> tuple[int, float] | None:
+    """The band maximum of :func:`band_maximum` read from a profile's columns
+    (``band_max_order``, ``band_max_level_db``, ``order_amplitudes_um``) without its analysis
+    JSON, or None when the columns cannot show that they are it (then read the JSON).
+
+    The columns hold the maximum of the band configured at the upload
+    (``assess.band_maximum`` of the analysis the JSON stores: the same level, bit for bit,
+    and the same rule), which need not be today's band. They are used only when the order
+    amplitudes of today's band (the column of 0009, the JSON's amplitudes) show that the
+    stored order is today's maximum: every amplitude of the band finite and > 0 (a level
+    for each: the JSON's level is None only for a zero amplitude), the stored order the
+    largest amplitude by a margin of 10⁻⁹ (a level is 20·log₁₀(A/√2), increasing in A:
+    ``spectra.order_spectrum``; 10⁻⁹ in A is 8.7·10⁻⁹ dB, far above the rounding of the
+    levels, so no tie of levels and no other order can be the maximum), and the stored level
+    that amplitude's level within 10⁻⁶ dB (a row that does not belong to its amplitudes).
+    """
+    blob, order, level = row.order_amplitudes_um, row.band_max_order, row.band_max_level_db
+    if blob is None or order is None or level is None or not 1 <= low <= order <= high:
+        return None
+    a = np.frombuffer(blob, dtype="<f8")
+    if high > a.shape[0]:
+        return None
+    seg = a[low - 1 : high]
+    if not (np.isfinite(seg).all() and (seg > 0).all()):
+        return None
+    k = int(np.argmax(seg))
+    top = float(seg[k])
+    if low + k != order:
+        return None
+    if seg.shape[0] > 1 and not top > float(np.partition(seg, -2)[-2]) * (1.0 + 1e-9):
+        return None
+    level = float(level)
+    if not (math.isfinite(level) and abs(level - 20.0 * math.log10(top / math.sqrt(2.0))) <= 1e-6):
+        return None
+    return int(order), level
+
+
+def band_maxima(session: Session, rows, s: Settings) -> dict[int, tuple]:
+    """Profile id → (order, level_db) of :func:`band_maximum` in the configured band for
+    plain profile rows (``repo.health_rows_of_profiles``): from the columns where
+    :func:`column_band_maximum` shows them to be it, else from the analysis JSON (one query
+    of those analyses per 2 000)."""
+    low, high = s.order_band_low, s.order_band_high
+    out: dict[int, tuple] = {}
+    rest = []
+    for r in rows:
+        got = column_band_maximum(r, low, high)
+        if got is None:
+            rest.append(r.id)
+        else:
+            out[r.id] = got
+    for i in range(0, len(rest), _ANALYSES_AT_ONCE):
+        for pid, a in repo.analyses_of_profiles(session, rest[i : i + _ANALYSES_AT_ONCE]):
+            out[pid] = band_maximum(a or {}, low, high)
+    return out
+
+
+#: Analyses parsed at a time by :func:`band_maxima` (≈ 20 kB of objects each).
+_ANALYSES_AT_ONCE = 500
+
+
+def _profile_reasons(p: Profile, s: Settings, band_max=None) -> list[dict[str, Any]]:
+    """*band_max*: the profile's (order, level_db) when known (:func:`band_maxima`; *p* then
+    a plain row), else read from its analysis."""
     reasons = []
-    order, level = band_maximum(p.analysis or {}, s.order_band_low, s.order_band_high)
+    if band_max is None:
+        band_max = band_maximum(p.analysis or {}, s.order_band_low, s.order_band_high)
+    order, level = band_max
     base = {
         "profile_id": p.id,
         "measured_at": p.measured_at.isoformat(),
@@ -236,13 +302,18 @@ def _forecast_reason(state, s: Settings) -> dict[str, Any]:
     }
 
 
-def _compute(session: Session, state, s: Settings) -> tuple[str, list[dict]]:
+def _compute(session: Session, state, s: Settings, profiles=None) -> tuple[str, list[dict]]:
+    """*profiles*: profile id → (plain row, band maximum) read in bulk (``refresh_health_many``);
+    None: the latest profile from the session."""
     since = state.rp_mileage_km
     reasons: list[dict[str, Any]] = []
     if state.profile_id is not None:
-        p = session.get(Profile, state.profile_id)  # identity map when just written
+        if profiles is None:
+            p, band_max = session.get(Profile, state.profile_id), None  # identity map when
+        else:  # just written
+            p, band_max = profiles.get(state.profile_id, (None, None))
         if p is not None and (since is None or p.mileage_km >= since):
-            reasons += _profile_reasons(p, s)
+            reasons += _profile_reasons(p, s, band_max)
     if state.recording_id is not None and (since is None or state.recording_mileage_km >= since):
         reason = _recording_reason(
             SimpleNamespace(
@@ -305,13 +376,20 @@ def plan_order(state) -> dict[str, Any]:
 
 
 def refresh_health(
-    session: Session, wheel: Wheel, s: Settings, *, _state=None, _flush: bool = True
+    session: Session,
+    wheel: Wheel,
+    s: Settings,
+    *,
+    _state=None,
+    _flush: bool = True,
+    _profiles=None,
 ) -> WheelHealth:
     """Recompute and store *wheel*'s health (bumps the version only on change of status,
     reasons or due date; the plan order columns follow the forecast; no commit).
-    (``_state``: its :func:`~app.db.repositories.latest_state` row when read in bulk.)"""
+    (``_state``: its :func:`~app.db.repositories.latest_state` row when read in bulk;
+    ``_profiles``: as for :func:`_compute`.)"""
     state = repo.latest_state(session, wheel.id) if _state is None else _state
-    status, reasons = _compute(session, state, s)
+    status, reasons = _compute(session, state, s, _profiles)
     order = plan_order(state)
     row = state.WheelHealth
     if row is None:
@@ -348,19 +426,23 @@ def refresh_health_many(session: Session, wheels: list[Wheel], s: Settings) -> N
     session.flush()
     states = repo.latest_states(session, [w.id for w in wheels])
     pids = [st.profile_id for st in states.values() if st.profile_id is not None]
-    # held here, so _compute's session.get finds them in the identity map
-    held = repo.profiles_by_ids(session, pids) if pids else []
+    # the latest profiles as plain rows of the columns read, their band maxima from the
+    # columns where these are shown to be today's band's (else the analysis JSON): loading
+    # every Profile with its analysis and parsing it was ≈ 1 ms per wheel of a fleet job
+    rows = repo.health_rows_of_profiles(session, pids) if pids else []
+    maxima = band_maxima(session, rows, s)
+    profiles = {r.id: (r, maxima[r.id]) for r in rows}
     changed, moved, stale = [], [], []
     for w in wheels:
         state = states[w.id]
         row = state.WheelHealth
         if row is None:  # a first health row: as refresh_health writes it
-            refresh_health(session, w, s, _state=state, _flush=False)
+            refresh_health(session, w, s, _state=state, _flush=False, _profiles=profiles)
             continue
         # the stored rows in two executemany UPDATEs (the end state refresh_health leaves:
         # status, reasons, version and time when one of them or the due date changed; else
         # only the plan order, when it moved)
-        status, reasons = _compute(session, state, s)
+        status, reasons = _compute(session, state, s, profiles)
         order = plan_order(state)
         if row.status != status or row.reasons != reasons or row.due_date != order["due_date"]:
             changed.append({"wheel_id": w.id, "status": status, "reasons": reasons,
@@ -375,4 +457,3 @@ def refresh_health_many(session: Session, wheels: list[Wheel], s: Settings) -> N
     session.flush()
     for row in stale:  # read again if used before the commit
         session.expire(row)
-    del held

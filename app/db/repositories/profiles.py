@@ -16,6 +16,7 @@ __all__ = [
     "get_by_hash",
     "get_profile",
     "get_profile_by_hash",
+    "health_rows_of_profiles",
     "input_rows_of_wheels",
     "latest_profile",
     "list_profiles",
@@ -140,6 +141,25 @@ def input_rows_of_wheels(session: Session, wheel_ids) -> list:
             .where(Profile.wheel_id.in_(chunk), Profile.withdrawn_at.is_(None))
             .order_by(Profile.wheel_id, Profile.mileage_km, Profile.measured_at)
         ).all()
+    return out
+
+
+#: The profile columns a health refresh reads (``app.services.health``; the analysis JSON only
+#: where the band maximum columns cannot be shown to be the band's, by ``analyses_of_profiles``).
+HEALTH_COLUMNS = (
+    Profile.id, Profile.measured_at, Profile.mileage_km, Profile.verdicts,
+    Profile.band_max_order, Profile.band_max_level_db, Profile.order_amplitudes_um,
+)  # fmt: skip
+
+
+def health_rows_of_profiles(session: Session, profile_ids) -> list:
+    """The :data:`HEALTH_COLUMNS` of the given profiles as plain rows (no ORM objects; one
+    query per 2 000)."""
+    from app.db.repositories.wheels import _chunks
+
+    out: list = []
+    for chunk in _chunks(sorted(set(profile_ids))):
+        out += session.execute(select(*HEALTH_COLUMNS).where(Profile.id.in_(chunk))).all()
     return out
 
 
