@@ -37,8 +37,10 @@ __all__ = [
     "JOIN_EXCLUSION_MM",
     "OOR_DEFINITION",
     "ProfileAnalysis",
+    "StartAnalysis",
     "TrackAnalysis",
     "analyze_profile",
+    "analyze_start",
 ]
 
 #: The EN 15313 OOR measure reported as ``oor_mm``.
@@ -611,4 +613,80 @@ def analyze_profile(
         tracks=results,
         processing=processing,
         warnings=warnings,
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class _StartTrack:
+    """A track of a :class:`StartAnalysis`: its closure-corrected profile."""
+
+    profile_um: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class StartAnalysis:
+    """What :func:`wheelpoly_core.prognosis.trajectory.start_profile` reads of a
+    :class:`ProfileAnalysis` (from :func:`analyze_start`): the order spectrum, each track's
+    closure-corrected profile, N angles and the mean radius; never partial."""
+
+    orders: spectra.ProfileOrderSpectrum
+    tracks: list[_StartTrack]
+    n_angles: int
+    mean_radius_m: float
+    partial: bool = False
+
+
+def analyze_start(
+    profile: RoughnessProfile,
+    *,
+    radius_m: float | None = None,
+    max_order: int = 40,
+    band: tuple[int, int] | None = None,
+    circumference_mm: float | None = None,
+    revolution_tolerance: float = profiles.REVOLUTION_TOLERANCE,
+    closure_from_order: int = 60,
+) -> StartAnalysis:
+    """The part of :func:`analyze_profile` (``allow_partial=False``, no spikes, no
+    third-octave bands, no flats) that a forecast's start reads, bit for bit:
+    ``start_profile(analyze_start(p, **kw))`` equals ``start_profile(analyze_profile(p,
+    third_octave=False, flats=False, **kw))`` array for array, and the same errors are raised
+    (the same checks, :func:`_check_settings`, :func:`_check_revolution`, run first).
+
+    Left out: the peak-to-peak values, the profile without order 1, the mean squares, the
+    processing record and the warnings; the closure is :func:`wheelpoly_core.profiles.
+    closure_profile` (the robust fit's δ without its first-pass residual when that provably
+    holds no dip, see :func:`wheelpoly_core.profiles._first_pass_clear`).
+    """
+    settings = _Settings(
+        max_order=max_order,
+        band=band,
+        closure_from_order=closure_from_order,
+        spikes=False,
+        spike_threshold_um=20.0,
+        spike_window=5,
+        curvature_radius_mm=None,
+        third_octave=False,
+        flat_options={},
+        flats=False,
+    )
+    s = _check_settings(profile, settings, circumference_mm)
+    warnings: list[str] = []
+    check = _check_revolution(
+        profile, radius_m, circumference_mm, revolution_tolerance, False, warnings
+    )
+    circle = _choose_circle(profile, check, circumference_mm, warnings)
+    c, m = circle.circumference_mm, circle.n_angles
+    x = profile.position_mm
+    from_order = max(s.closure_from_order, s.max_order)
+    tracks, orders = [], []
+    for r in profile.tracks():
+        rr = _resample(x, r, c, m) if circle.resample else r
+        p, fft_p = profiles.closure_profile(rr, from_order=from_order)
+        tracks.append(_StartTrack(p))
+        orders.append(spectra.order_spectrum(fft_p, m, c, max_order=s.max_order))
+    return StartAnalysis(
+        orders=orders[0] if len(orders) == 1 else spectra.energetic_mean(orders),
+        tracks=tracks,
+        n_angles=m,
+        mean_radius_m=float(c / (2e3 * np.pi)),
     )

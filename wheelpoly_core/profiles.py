@@ -26,6 +26,7 @@ import numpy as np
 
 from wheelpoly_core import _dips
 from wheelpoly_core.defects import LineSearch, UnmaskedBaseline, unmasked_baseline
+from wheelpoly_core.defects import polygon_lines as _polygon_lines
 from wheelpoly_core.errors import InvalidProfile, PartialRevolution
 
 __all__ = [
@@ -773,6 +774,76 @@ def fit_closure(
         dip_mask=mask,
         flat_first_pass=first,
     )
+
+
+#: Points of the grid on which :func:`_first_pass_clear` evaluates the baseline (a power of
+#: two: a fast inverse FFT; its bound's term max|B′|·π/M is ≈ 1 µm for the fleet's wheels).
+_FINE_GRID = 2048
+
+
+def _first_pass_clear(
+    r: np.ndarray, spec: np.ndarray, d0: float, top: int, opt: RobustClosureOptions
+) -> bool:
+    """True when :func:`_robust_drift`'s first dip search provably finds nothing, so its δ is
+    δ₀ (:func:`closure_drift`) — decided without the inverse FFT of its residual.
+
+    That search looks for samples of e = (r − δ₀·k/N) − B below −``first_pass``·thr, with B the
+    orders 0 … L = min(low_order, top, N/4) and the polygon lines of rfft(r) − δ₀·U
+    (:func:`~wheelpoly_core.defects.unmasked_baseline`) and thr = max(min_depth, k_sigma·σ) ≥
+    min_depth: with e ≥ −first_pass·min_depth everywhere it finds none, whatever σ.  In exact
+    arithmetic e_k = r_k − δ₀·k/N − B(θ_k) (U is the DFT of k/N), and B, a trigonometric
+    polynomial of degree ≤ 60, is evaluated on the grid φ_j = 2πj/M (M = :data:`_FINE_GRID`, a
+    power of two: a fast inverse FFT) at the φ_j nearest θ_k: |B(θ_k) − B(φ_j)| ≤ max|B′|·π/M with
+    max|B′| ≤ Σ_n n·2|X_n|/N (Bernstein), plus a round-off allowance (10⁻⁶ of the magnitudes:
+    the FFTs' is ~10⁻¹³).  A wheel without a dip deeper than ~20 µm passes (its e is a few µm);
+    otherwise the caller runs the full fit, so δ is δ₀ bit for bit either way.
+    """
+    lower = opt.first_pass * opt.min_depth_um
+    if not lower > 0.0:
+        return False
+    n = r.shape[0]
+    x = spec - d0 * ramp_response(n)
+    low = int(min(opt.low_order, top, n // 4))
+    search = LineSearch(top).for_record(n)
+    lines = _polygon_lines(x, n, low_order=low, **search.to_dict())
+    orders = np.concatenate((np.arange(1, low + 1), lines)).astype(int)
+    m = max(_FINE_GRID, 1 << int(2 * orders.max(initial=0) + 1).bit_length())
+    z = np.zeros(m // 2 + 1, dtype=complex)
+    z[0] = x[0] * (m / n)
+    z[orders] = x[orders] * (m / n)
+    b_fine = np.fft.irfft(z, m)
+    nearest = (2 * m * np.arange(n) + n) // (2 * n)  # ⌊k·M/N + ½⌋: |θ_k − φ_j| ≤ π/M
+    if nearest[-1] == m:  # (N > 2M) φ_M is φ_0
+        nearest[nearest == m] = 0
+    e = r - d0 * _unit_ramp(n) - b_fine[nearest]
+    amp = 2.0 * np.abs(x[orders]) / n
+    slope = float(orders @ amp)  # ≥ max|B′| [µm/rad]
+    size = float(np.abs(r).max()) + abs(d0) + abs(x[0].real) / n + float(amp.sum())
+    allowance = slope * np.pi / m + 1e-6 * size
+    return bool(float(e.min()) - allowance >= -lower)
+
+
+def closure_profile(
+    r_um: np.ndarray, *, from_order: int = 60, options: RobustClosureOptions | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """The periodic profile p and its rfft of the robust :func:`fit_closure`, bit for bit,
+    for a caller that needs nothing else (a forecast's start).
+
+    δ is δ₀ when :func:`_first_pass_clear` proves that the robust fit's first dip search is
+    empty (the common wheel, without a flat): neither the residual's inverse FFT nor its noise
+    scale is computed; else :func:`_robust_drift` as :func:`fit_closure` runs it.
+    """
+    r = np.asarray(r_um, dtype=float)
+    n = r.shape[0]
+    spec = np.fft.rfft(r)
+    top = min(from_order, max(n // 4, 1))
+    opt = options or RobustClosureOptions()
+    d = closure_drift(spec, n, from_order=top)
+    if not _first_pass_clear(r, spec, d, top, opt):
+        d = _robust_drift(r, spec, top, opt).drift_um
+    spec = spec - d * ramp_response(n)
+    spec[0] = 0.0
+    return np.fft.irfft(spec, n), spec
 
 
 def remove_closure(

@@ -531,7 +531,7 @@ def resolve_start(inputs: WheelInputs) -> WheelInputs:
         return inputs
     from app.db import samples as codec
     from app.db.sample_files import cached_store
-    from wheelpoly_core.analysis import analyze_profile
+    from wheelpoly_core.analysis import analyze_start
     from wheelpoly_core.profiles import RoughnessProfile
     from wheelpoly_core.prognosis.trajectory import start_profile
 
@@ -549,11 +549,11 @@ def resolve_start(inputs: WheelInputs) -> WheelInputs:
         )
         if "track_mm" in arrays:
             kwargs["track_mm"] = arrays["track_mm"]
-        # the forecast starts from the orders and the tracks' profiles: no third-octave bands,
-        # no flat search
-        analysis = analyze_profile(
-            RoughnessProfile(**kwargs), radius_m=ref.radius_m, third_octave=False, flats=False
-        )
+        # the forecast starts from the orders and the tracks' profiles: only they are
+        # computed (no third-octave bands, flats, peak-to-peak; the closure's δ without the
+        # robust fit's residual when it provably holds no dip), bit for bit as
+        # start_profile(analyze_profile(..., third_octave=False, flats=False))
+        analysis = analyze_start(RoughnessProfile(**kwargs), radius_m=ref.radius_m)
         start = start_profile(analysis)
     except Exception as exc:  # e.g. a partial revolution cannot start a forecast
         return dataclasses.replace(
