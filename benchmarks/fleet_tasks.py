@@ -122,6 +122,11 @@ def _largest_difference(a, b) -> float:
         if len(a) != len(b):
             return math.inf
         return max((_largest_difference(x, y) for x, y in zip(a, b, strict=True)), default=0.0)
+    if hasattr(a, "text") and hasattr(a, "fields"):  # an Encoded document: its JSON, its fields
+        import json
+
+        return max(_largest_difference(json.loads(a.text), json.loads(b.text)),
+                   _largest_difference(a.fields, b.fields))  # fmt: skip
     if hasattr(a, "error_db"):  # SkillRecords
         return max(_largest_difference(a.horizon_km.tolist(), b.horizon_km.tolist()),
                    _largest_difference(a.error_db.tolist(), b.error_db.tolist()))  # fmt: skip
