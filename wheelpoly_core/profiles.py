@@ -326,11 +326,15 @@ def require_full_revolution(check: RevolutionCheck) -> None:
         )
 
 
-@lru_cache(maxsize=16)
+@lru_cache(maxsize=512)
 def ramp_response(n_samples: int) -> np.ndarray:
     """One-sided DFT of the unit closure ramp u_k = k/N, k = 0 … N−1 (orders 0 … N//2).
 
     U_n = Σ_k (k/N)·e^{−2πikn/N} = −1/(1 − e^{−2πin/N}) for n ≠ 0, U_0 = (N−1)/2.
+
+    Cached for 512 lengths (≈ 23 kB each at N ≈ 2 900, ≤ 12 MB): a fleet's wheels have a few
+    hundred distinct N (radii 0.41–0.46 m at 1 mm), and a forecast worker analyses one profile
+    of each wheel, so a cache of 16 missed on nearly every wheel (≈ 40–70 µs each).
     """
     n = np.arange(n_samples // 2 + 1)
     with np.errstate(divide="ignore", invalid="ignore"):
