@@ -42,7 +42,11 @@ __all__ = [
 #: statistical profiler, for the dashboard) and read /proc through psutil every 500 ms (the
 #: system monitor, disk counters included) — time-based work that also takes the GIL from
 #: the task at each /proc read; measured in docs/decisions/fleet.md ("Results encoded on
-#: the workers"). The memory monitor (spilling, pausing, the nanny's restart) is unchanged.
+#: the workers"). The memory monitors (the worker's: spilling, pausing; the nanny's: the
+#: restart at 95 % of the limit) read the process's RSS through psutil every second instead
+#: of every 100 ms: at 100 ms they were ≈ 2 % of a worker's CPU and ≈ 2 % of a core in the
+#: coordinator's process, which hosts a local cluster's nannies (py-spy of a 64 000-wheel
+#: job); a worker's memory limit is GiBs, and its tasks allocate MBs per second.
 #:
 #: The worker processes' glibc allocator: Dask's nanny starts each worker with
 #: ``MALLOC_TRIM_THRESHOLD_=65536`` (``distributed.nanny.pre-spawn-environ``), so that freed
@@ -63,6 +67,7 @@ WORKER_CONFIG = {
     "distributed.worker.profile.enabled": False,
     "distributed.admin.system-monitor.interval": "5s",
     "distributed.admin.system-monitor.disk": False,
+    "distributed.worker.memory.monitor-interval": "1s",
     **{_PRE_SPAWN + name: value for name, value in WORKER_MALLOC.items()},
 }
 

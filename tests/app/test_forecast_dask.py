@@ -208,6 +208,7 @@ def test_wheelpoly_worker_sets_the_lean_worker_settings_unless_given():
     assert dask.config.get("distributed.worker.profile.enabled", config=cfg) is False
     assert dask.config.get("distributed.admin.system-monitor.interval", config=cfg) == "5s"
     assert dask.config.get("distributed.admin.system-monitor.disk", config=cfg) is True
+    assert dask.config.get("distributed.worker.memory.monitor-interval", config=cfg) == "1s"
     # the allocator's settings are the worker process's own variables (case kept)
     assert env["MALLOC_MMAP_THRESHOLD_"] == str(32 * 2**20)
     assert env["MALLOC_TRIM_THRESHOLD_"] == str(64 * 2**20)
@@ -216,6 +217,7 @@ def test_wheelpoly_worker_sets_the_lean_worker_settings_unless_given():
     assert set(WORKER_CONFIG) == {"distributed.worker.profile.enabled",
                                   "distributed.admin.system-monitor.interval",
                                   "distributed.admin.system-monitor.disk",
+                                  "distributed.worker.memory.monitor-interval",
                                   "distributed.nanny.pre-spawn-environ.MALLOC_MMAP_THRESHOLD_",
                                   "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_",
                                   }  # fmt: skip
