@@ -125,7 +125,7 @@ def test_demo_fleet_latest_profiles_start_identically():
         d0 = profiles.closure_drift(spec_r, n, from_order=top)
         clear += profiles._first_pass_clear(r, spec_r, d0, top, profiles.RobustClosureOptions())
     assert len(model.wheels) == 64
-    assert clear >= 48
+    assert clear >= 60  # 62: all but the two wheels with a flat
 
 
 def test_errors_of_the_settings_are_the_same():
@@ -174,7 +174,9 @@ def test_first_pass_clear_is_a_bound_on_the_residual(shared_reference):
             said_clear += 1
             assert resid.min() >= -25.0
             assert profiles._robust_drift(r, spec, top, opt).drift_um == d0
-    assert said_clear >= 5  # the synthetic records with dips of at most 22 µm and no flat
+    # 9: three exports whose flat leaves −12…−23 µm, the shallower synthetic dips (the
+    # baseline's low orders take part of a 40 mm dip)
+    assert said_clear >= 8
 
 
 def test_closure_profile_equals_fit_closure(shared_reference):
