@@ -859,9 +859,12 @@ def _write_batch(s, job_id, rows, fits, settings, mode, adopt=False, skills=None
     skills = skills or {}
     ok = [(wid, doc) for wid, doc, _ in rows if doc is not None and wid in written]
     if ok:
+        # the own fits encoded by orjson as the documents are (the same values read back;
+        # ``json.dumps`` through the engine was ≈ 13 % of a 64 000-wheel job's coordinator)
+        owns = {wid: fsvc.own_fit_doc(fits.get(wid), skills.get(wid)) for wid, _ in ok}
         entries = [
             (wid, wheels[wid].trainset, doc, encoded[wid],
-             fsvc.own_fit_doc(fits.get(wid), skills.get(wid)))
+             None if owns[wid] is None else json_codec.encode(owns[wid]))
             for wid, doc in ok
         ]  # fmt: skip
         stored = fsvc.store_latest_many(s, entries, mode=mode, job_id=job_id)
