@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import math
+import time
 
 import numpy as np
 
@@ -69,3 +70,13 @@ def upload_order20(client, auth, trainset: str, axle: int, mileage_km: float, am
         headers=auth("uploader"),
     )  # fmt: skip
     assert r.status_code == 201, r.text
+
+
+def wait_for(predicate, what: str, timeout_s: float = 60.0, poll_s: float = 0.05):
+    """*predicate*'s first true value, polled every *poll_s*: a wait on a state, not on a time
+    (the bound only stops a hung test, naming *what* it waited for)."""
+    deadline = time.monotonic() + timeout_s
+    while not (value := predicate()):
+        assert time.monotonic() < deadline, f"still waiting for {what}"
+        time.sleep(poll_s)
+    return value

@@ -15,6 +15,7 @@ import pytest
 
 from app.db.models import ForecastJob
 from tests.app.fleet_helpers import TRAINSET, load_fleet
+from tests.app.helpers import wait_for
 
 pytestmark = pytest.mark.committed  # runner threads read and write through their own sessions
 
@@ -22,11 +23,7 @@ WAIT_S = 60.0  # only stops a hung test; every wait is on a state
 
 
 def _wait(predicate, what: str, timeout_s: float = WAIT_S):
-    deadline = time.monotonic() + timeout_s
-    while not (value := predicate()):
-        assert time.monotonic() < deadline, f"still waiting for {what}"
-        time.sleep(0.02)
-    return value
+    return wait_for(predicate, what, timeout_s, poll_s=0.02)
 
 
 def _job(factory, request: dict, n_wheels: int) -> int:

@@ -14,17 +14,9 @@ from typer.testing import CliRunner
 
 from app.db.models import ForecastJob
 from tests.app.fleet_helpers import load_fleet
+from tests.app.helpers import wait_for
 
 pytestmark = pytest.mark.committed  # the job-running "process" has sessions of its own
-
-
-def _wait(predicate, what: str, timeout_s: float = 120.0):
-    """Wait on a state, not on a time (the bound only stops a hung test)."""
-    deadline = time.monotonic() + timeout_s
-    while not (value := predicate()):
-        assert time.monotonic() < deadline, f"still waiting for {what}"
-        time.sleep(0.05)
-    return value
 
 
 def _status(factory, jid: int) -> str:
@@ -61,8 +53,8 @@ def test_a_process_without_jobs_leaves_them_queued_for_the_one_that_runs_them(ap
             )
             runner.start()
             try:
-                _wait(lambda: _status(factory, jid) in ("succeeded", "partial", "failed"),
-                      "the job run by the job-running process")  # fmt: skip
+                wait_for(lambda: _status(factory, jid) in ("succeeded", "partial", "failed"),
+                         "the job run by the job-running process", 120.0)  # fmt: skip
             finally:
                 stop.set()
                 runner.join(60)

@@ -6,7 +6,6 @@ after the scheduler restarts the runner reconnects (no more "Client is closed").
 from __future__ import annotations
 
 import socket
-import time
 from concurrent.futures import Future
 
 import pytest
@@ -15,6 +14,7 @@ from sqlalchemy import select
 
 from app.db.models import ForecastJob, ForecastResult
 from tests.app.fleet_helpers import TRAINSET, load_fleet
+from tests.app.helpers import wait_for
 
 distributed = pytest.importorskip("distributed")
 pytestmark = pytest.mark.committed  # runner threads read and write through their own sessions
@@ -32,13 +32,7 @@ def _app(settings, **overrides):
     return create_app(settings.model_copy(update={"migrate_on_startup": False, **overrides}))
 
 
-def _wait(predicate, what: str, timeout_s: float = 60.0):
-    """Wait on a state, not on a time (the bound only stops a hung test)."""
-    deadline = time.monotonic() + timeout_s
-    while not (value := predicate()):
-        assert time.monotonic() < deadline, f"still waiting for {what}"
-        time.sleep(0.05)
-    return value
+_wait = wait_for
 
 
 def test_wrong_scheduler_address_names_the_scheduler(app, settings, keys):
