@@ -3,6 +3,8 @@ left out of every list and "latest" query; :func:`get_profile` still returns the
 
 from __future__ import annotations
 
+from collections import namedtuple
+
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
@@ -128,19 +130,27 @@ INPUT_COLUMNS = (
 )  # fmt: skip
 
 
-def input_rows_of_wheels(session: Session, wheel_ids) -> list:
-    """The :data:`INPUT_COLUMNS` of the active profiles of many wheels as plain rows (named
-    like the columns; no ORM objects), in the order of :func:`active_profiles_of_wheels`:
+#: A row of :data:`INPUT_COLUMNS` (a named tuple: its fields are read several times per
+#: profile, and a named tuple's attribute is ≈ 10× cheaper to read than a SQLAlchemy Row's).
+InputRow = namedtuple("InputRow", [c.key for c in INPUT_COLUMNS])
+
+
+def input_rows_of_wheels(session: Session, wheel_ids) -> list[InputRow]:
+    """The :data:`INPUT_COLUMNS` of the active profiles of many wheels as plain rows
+    (:data:`InputRow`; no ORM objects), in the order of :func:`active_profiles_of_wheels`:
     by wheel, mileage, then time (one query per 2 000 wheels)."""
     from app.db.repositories.wheels import _chunks
 
-    out: list = []
+    out: list[InputRow] = []
     for chunk in _chunks(wheel_ids):
-        out += session.execute(
-            select(*INPUT_COLUMNS)
-            .where(Profile.wheel_id.in_(chunk), Profile.withdrawn_at.is_(None))
-            .order_by(Profile.wheel_id, Profile.mileage_km, Profile.measured_at)
-        ).all()
+        out += map(
+            InputRow._make,
+            session.execute(
+                select(*INPUT_COLUMNS)
+                .where(Profile.wheel_id.in_(chunk), Profile.withdrawn_at.is_(None))
+                .order_by(Profile.wheel_id, Profile.mileage_km, Profile.measured_at)
+            ),
+        )
     return out
 
 
@@ -152,14 +162,19 @@ HEALTH_COLUMNS = (
 )  # fmt: skip
 
 
-def health_rows_of_profiles(session: Session, profile_ids) -> list:
-    """The :data:`HEALTH_COLUMNS` of the given profiles as plain rows (no ORM objects; one
-    query per 2 000)."""
+#: A row of :data:`HEALTH_COLUMNS` (a named tuple, as :data:`InputRow`).
+HealthRow = namedtuple("HealthRow", [c.key for c in HEALTH_COLUMNS])
+
+
+def health_rows_of_profiles(session: Session, profile_ids) -> list[HealthRow]:
+    """The :data:`HEALTH_COLUMNS` of the given profiles as plain rows (:data:`HealthRow`; no
+    ORM objects; one query per 2 000)."""
     from app.db.repositories.wheels import _chunks
 
-    out: list = []
+    out: list[HealthRow] = []
     for chunk in _chunks(sorted(set(profile_ids))):
-        out += session.execute(select(*HEALTH_COLUMNS).where(Profile.id.in_(chunk))).all()
+        rows = session.execute(select(*HEALTH_COLUMNS).where(Profile.id.in_(chunk)))
+        out += map(HealthRow._make, rows)
     return out
 
 
