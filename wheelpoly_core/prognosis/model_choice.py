@@ -63,7 +63,13 @@ from typing import Any
 import numpy as np
 
 from wheelpoly_core.prognosis.conformal import scale
-from wheelpoly_core.prognosis.shapes import FITTED_SHAPES, fit_order_shapes, min_points
+from wheelpoly_core.prognosis.shapes import (
+    FITTED_SHAPES,
+    _clip_delta,
+    _column_mm,
+    fit_order_shapes,
+    min_points,
+)
 from wheelpoly_core.statistics import median_of
 
 __all__ = [
@@ -240,16 +246,32 @@ class ShapeDeltas(dict):
         return v
 
     def at(self, u_km, names) -> list[np.ndarray]:
-        """[Δ_s(u) for s in names] (each a fresh array), the values the callables give."""
-        fitted = [s for s in names if s != "physics"]
-        vs = dict(zip(fitted, self.fits.at(u_km, fitted), strict=True)) if fitted else {}
-        if "physics" in names or (fitted and self.rest.size):
-            phys = self.physics(u_km)
-            if fitted and self.rest.size:
-                cols = phys[:, self.rest]
-                for v in vs.values():
-                    v[:, self.rest] = cols
-        return [phys.copy() if s == "physics" else vs[s] for s in names]
+        """[Δ_s(u) for s in names] (each its own array: the rows of :meth:`stacked`), the
+        values the callables give."""
+        return list(self.stacked(u_km, names)) if len(names) else []
+
+    def stacked(self, u_km, names) -> np.ndarray:
+        """(S, P, J): Δ_s(u) of each s in *names* (non-empty), the values the callables
+        give, in one array: the fitted laws' values stacked (``ShapeFits.raw``), clipped in
+        one pass, the physics columns of the orders below the background set in one
+        assignment for all shapes (each shape's clip and assignment before: the same
+        elementwise operations on the same numbers)."""
+        u = np.asarray(u_km, dtype=float)
+        fitted = [i for i, s in enumerate(names) if s != "physics"]
+        raw = iter(self.fits.raw(_column_mm(u), [names[i] for i in fitted]) if fitted else ())
+        out = np.array([self.physics(u) if s == "physics" else next(raw) for s in names])
+        if not fitted:
+            return out
+        lo, hi = fitted[0], fitted[-1] + 1
+        parts = [out[lo:hi]] if hi - lo == len(fitted) else [out[i : i + 1] for i in fitted]
+        cols = None
+        if self.rest.size:  # (u/10³)·(m g_j) of those orders: the physics' own products
+            cols = np.multiply.outer(u / 1e3, self.rate[self.rest])
+        for part in parts:  # (physics first in SHAPES: one part, the fitted shapes)
+            _clip_delta(part)
+            if cols is not None:
+                part[:, :, self.rest] = cols
+        return out
 
 
 def shape_deltas(distance_km, amplitude_um, physics_rate, shapes=SHAPES) -> ShapeDeltas:
@@ -309,7 +331,7 @@ def skill_records(
         row = np.full((u.size, len(SHAPES)), np.nan)
         cols = [i for i, s in enumerate(SHAPES) if s in deltas and t >= min_points(s)]
         if cols:  # every shape's predicted band maximum in one pass (row by row the same)
-            v = np.stack(deltas.at(u, [SHAPES[i] for i in cols]))  # (S, P, J)
+            v = deltas.stacked(u, [SHAPES[i] for i in cols])  # (S, P, J)
             row[:, cols] = (bmax[t:] - (lv[t - 1] + v).max(axis=2)).T
         hs.append(u)
         es.append(row)

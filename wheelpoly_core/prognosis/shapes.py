@@ -190,30 +190,31 @@ def fit_order_shapes(distance_km, level_db, shapes=FITTED_SHAPES):
     x = np.asarray(distance_km, dtype=float) / 1e3
     y = np.asarray(level_db, dtype=float)
     k = x.size
-    if y.ndim != 2 or y.shape[0] != k or not np.all(np.isfinite(y)):
+    if y.ndim != 2 or y.shape[0] != k or not np.isfinite(y).all():
         raise InsufficientData("levels must be finite, (K, J)", field="level_db")
     xk = float(x[-1])
     out = ShapeFits()
-    clip = _clip_delta
-    flat = np.ptp(x) == 0  # one distance: no shape
+    flat = bool(x.max() - x.min() == 0)  # one distance: no shape (np.ptp's number)
     lines = _shape_lines(x, y, [s for s in ("rm_law", "linear_um")
                                 if s in shapes and k >= _MIN_POINTS[s] and not flat])  # fmt: skip
     rate = lines["rate"][1]
-    # each shape a function of uu = u/10³ as a column (P, 1) [Mm]: ShapeFits.at evaluates
-    # several at one u with uu computed once (a crossing search evaluates all at each probe)
+    # each shape a law of uu = u/10³ as a column (P, 1) [Mm], clipped by ShapeFits (its
+    # callables, :meth:`ShapeFits.at`) or by its caller (:meth:`ShapeFits.raw`): several at
+    # one u with uu computed once and one clip for all (a crossing search evaluates all at
+    # each probe)
     for name in shapes:
         if k < _MIN_POINTS[name] or flat:
             continue
         if name == "rate":
-            out.add(name, lambda uu, r=rate: clip(uu * r))
+            out.add(name, lambda uu, r=rate: uu * r)
         elif name == "quadratic":
-            c2, c1, _ = np.polyfit(x - xk, y, 2) if k > 3 else _exact_quadratic(x - xk, y)
+            c2, c1, _ = _polyfit2(x - xk, y) if k > 3 else _exact_quadratic(x - xk, y)
             vertex = np.where(c2 < 0, -c1 / np.where(c2 < 0, 2 * c2, 1.0), np.inf)
             vertex = np.where(vertex > 0, vertex, np.inf)
 
             def quad(uu, c1=c1, c2=c2, vertex=vertex):
                 uu = np.minimum(uu, vertex)
-                return clip(c1 * uu + c2 * uu**2)
+                return c1 * uu + c2 * uu**2
 
             out.add(name, quad)
         elif name == "rm_law":
@@ -224,7 +225,7 @@ def fit_order_shapes(distance_km, level_db, shapes=FITTED_SHAPES):
 
             def rm(uu, ok=ok, ln_a=ln_a, ln_b=ln_b, now=now, rate=rate, cap=cap):
                 law = np.exp(np.minimum(ln_a + ln_b * (xk + uu), cap)) - now
-                return clip(np.where(ok, law, rate * uu))
+                return np.where(ok, law, rate * uu)
 
             out.add(name, rm)
         elif name == "linear_um":
@@ -233,7 +234,7 @@ def fit_order_shapes(distance_km, level_db, shapes=FITTED_SHAPES):
 
             def lin(uu, a0=a0, v=v, now=now):
                 a = np.maximum(a0 + v * (xk + uu), _MIN_AMPLITUDE_UM)
-                return clip(20.0 * np.log10(a / now))
+                return 20.0 * np.log10(a / now)
 
             out.add(name, lin)
         elif name == "recent":
@@ -241,7 +242,7 @@ def fit_order_shapes(distance_km, level_db, shapes=FITTED_SHAPES):
             if last2 is None:
                 continue
             r_last = _line(x[last2], y[last2])[1]
-            out.add(name, lambda uu, r=r_last: clip(uu * r))
+            out.add(name, lambda uu, r=r_last: uu * r)
     return out
 
 
@@ -253,7 +254,13 @@ def _column_mm(u_km) -> np.ndarray:
 
 class ShapeFits(dict):
     """dict shape → callable u_km (P,) → Δ (P, J) [dB] (what :func:`fit_order_shapes`
-    returns), and :meth:`at`: several shapes at one u, its column uu computed once."""
+    returns), and :meth:`at`: several shapes at one u, its column uu computed once.
+
+    ``laws``: each shape's law of the column uu = u/10³ (P, 1) [Mm], *before* the clip to
+    ±400 dB (a fresh array); the callables and :meth:`at` clip it (:func:`_clip_delta`),
+    :meth:`raw` leaves it to the caller, which clips several shapes' values at once
+    (``model_choice.ShapeDeltas.stacked``: the same values, one clip instead of one per
+    shape)."""
 
     def __init__(self):
         super().__init__()
@@ -261,11 +268,15 @@ class ShapeFits(dict):
 
     def add(self, name: str, law) -> None:
         self.laws[name] = law
-        self[name] = lambda u, law=law: law(_column_mm(u))
+        self[name] = lambda u, law=law: _clip_delta(law(_column_mm(u)))
 
     def at(self, u_km, names) -> list[np.ndarray]:
         """[Δ_s(u) for s in names], each a fresh array."""
         uu = _column_mm(u_km)
+        return [_clip_delta(self.laws[s](uu)) for s in names]
+
+    def raw(self, uu: np.ndarray, names) -> list[np.ndarray]:
+        """The laws of *names* at the column *uu* (:func:`_column_mm`), not clipped."""
         return [self.laws[s](uu) for s in names]
 
 
@@ -283,12 +294,29 @@ def _last_two_groups(x_mm: np.ndarray) -> np.ndarray | None:
     measurements of one state (a re-measured wheel the same day), whose level difference is
     measurement noise, not growth — the line through two profiles 1 km apart would turn
     0.5 dB of repeatability into 500 dB per 1 000 km."""
-    new_group = np.diff(x_mm) * 1e3 >= REPEAT_KM
-    starts = np.flatnonzero(new_group) + 1  # first profile of every group but the first
-    if starts.size == 0:
+    # the same differences and products as ``np.diff(x_mm) * 1e3 >= REPEAT_KM``, on Python
+    # floats (a history has a few dozen profiles: numpy's per-call cost was most of it)
+    xs = x_mm.tolist()
+    starts = [i + 1 for i in range(len(xs) - 1) if (xs[i + 1] - xs[i]) * 1e3 >= REPEAT_KM]
+    if not starts:  # (first profile of every group but the first)
         return None
-    first = 0 if starts.size == 1 else int(starts[-2])
-    return np.arange(first, x_mm.size)
+    first = 0 if len(starts) == 1 else starts[-2]
+    return np.arange(first, len(xs))
+
+
+def _polyfit2(x: np.ndarray, y: np.ndarray):
+    """``np.polyfit(x, y, 2)`` of the columns of *y* (K > 3): the same scaled Vandermonde
+    least squares (columns scaled to unit norm, ``lstsq`` with rcond = K·ε, the scale
+    divided out), so the same numbers, without polyfit's argument checks and its rank
+    warning (a degenerate quadratic is not an error: the fit is used as it comes)."""
+    lhs = np.vander(x, 3)
+    scale = np.sqrt((lhs * lhs).sum(axis=0))
+    lhs /= scale
+    c = np.linalg.lstsq(lhs, y + 0.0, x.size * _EPS)[0]  # (+ 0.0: polyfit's −0 → +0)
+    return (c.T / scale).T
+
+
+_EPS = float(np.finfo(float).eps)
 
 
 def _exact_quadratic(x: np.ndarray, y: np.ndarray):

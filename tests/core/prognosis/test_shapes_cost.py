@@ -1,0 +1,313 @@
+"""The shape mixture's CPU cut (issue 17, helper shapes17) changes no number: the fitted
+shapes (``shapes.fit_order_shapes``: the quadratic's least squares without np.polyfit's
+wrapper, the repeat groups of ``recent`` on Python floats, the laws clipped by their
+caller), ``ShapeDeltas.stacked`` (every shape's values in one array, one clip and one
+assignment of the background orders' physics columns for all) and the held-out records
+built on them equal, float for float, the formulation before, kept here verbatim, on the
+seeded synthetic fleet's histories and on the corner cases (repeat measurements, one order,
+orders in the background, 2–4 profiles, one distance, clipped extrapolations)."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import pytest
+
+from wheelpoly_core.prognosis import calibration as cb
+from wheelpoly_core.prognosis import model_choice as mc
+from wheelpoly_core.prognosis import shapes as shp
+from wheelpoly_core.prognosis import synthetic as syn
+
+
+def _before_fit_order_shapes(distance_km, level_db, shapes=shp.FITTED_SHAPES):
+    """shapes.fit_order_shapes before (np.polyfit, np.ptp, np.diff's groups, one clip per
+    shape inside each law)."""
+    x = np.asarray(distance_km, dtype=float) / 1e3
+    y = np.asarray(level_db, dtype=float)
+    k = x.size
+    if y.ndim != 2 or y.shape[0] != k or not np.all(np.isfinite(y)):
+        raise shp.InsufficientData("levels must be finite, (K, J)", field="level_db")
+    xk = float(x[-1])
+    out = _BeforeShapeFits()
+    clip = shp._clip_delta
+    flat = np.ptp(x) == 0  # one distance: no shape
+    fit = [s for s in ("rm_law", "linear_um") if s in shapes and k >= shp._MIN_POINTS[s]]
+    lines = shp._shape_lines(x, y, [] if flat else fit)
+    rate = lines["rate"][1]
+    for name in shapes:
+        if k < shp._MIN_POINTS[name] or flat:
+            continue
+        if name == "rate":
+            out.add(name, lambda uu, r=rate: clip(uu * r))
+        elif name == "quadratic":
+            c2, c1, _ = np.polyfit(x - xk, y, 2) if k > 3 else shp._exact_quadratic(x - xk, y)
+            vertex = np.where(c2 < 0, -c1 / np.where(c2 < 0, 2 * c2, 1.0), np.inf)
+            vertex = np.where(vertex > 0, vertex, np.inf)
+
+            def quad(uu, c1=c1, c2=c2, vertex=vertex):
+                uu = np.minimum(uu, vertex)
+                return clip(c1 * uu + c2 * uu**2)
+
+            out.add(name, quad)
+        elif name == "rm_law":
+            ok = np.all(y > shp._MIN_RM_LEVEL_DB, axis=0)
+            ln_a, ln_b = lines["rm_law"]
+            cap = math.log(shp._MAX_DELTA_DB)
+            now = np.exp(np.minimum(ln_a + ln_b * xk, cap))
+
+            def rm(uu, ok=ok, ln_a=ln_a, ln_b=ln_b, now=now, rate=rate, cap=cap):
+                law = np.exp(np.minimum(ln_a + ln_b * (xk + uu), cap)) - now
+                return clip(np.where(ok, law, rate * uu))
+
+            out.add(name, rm)
+        elif name == "linear_um":
+            a0, v = lines["linear_um"]
+            now = np.maximum(a0 + v * xk, shp._MIN_AMPLITUDE_UM)
+
+            def lin(uu, a0=a0, v=v, now=now):
+                a = np.maximum(a0 + v * (xk + uu), shp._MIN_AMPLITUDE_UM)
+                return clip(20.0 * np.log10(a / now))
+
+            out.add(name, lin)
+        elif name == "recent":
+            last2 = _before_last_two_groups(x)
+            if last2 is None:
+                continue
+            r_last = shp._line(x[last2], y[last2])[1]
+            out.add(name, lambda uu, r=r_last: clip(uu * r))
+    return out
+
+
+class _BeforeShapeFits(dict):
+    """shapes.ShapeFits before (the laws clip their own values)."""
+
+    def __init__(self):
+        super().__init__()
+        self.laws: dict[str, Any] = {}
+
+    def add(self, name: str, law) -> None:
+        self.laws[name] = law
+        self[name] = lambda u, law=law: law(shp._column_mm(u))
+
+    def at(self, u_km, names) -> list[np.ndarray]:
+        """[Δ_s(u) for s in names], each a fresh array."""
+        uu = shp._column_mm(u_km)
+        return [self.laws[s](uu) for s in names]
+
+
+def _before_last_two_groups(x_mm: np.ndarray) -> np.ndarray | None:
+    """shapes._last_two_groups before (numpy's diff)."""
+    new_group = np.diff(x_mm) * 1e3 >= shp.REPEAT_KM
+    starts = np.flatnonzero(new_group) + 1  # first profile of every group but the first
+    if starts.size == 0:
+        return None
+    first = 0 if starts.size == 1 else int(starts[-2])
+    return np.arange(first, x_mm.size)
+
+
+class _BeforeShapeDeltas(mc.ShapeDeltas):
+    """model_choice.ShapeDeltas before: each shape's values clipped and its background
+    columns set on their own, the physics columns cut from the full outer product."""
+
+    def at(self, u_km, names) -> list[np.ndarray]:
+        fitted = [s for s in names if s != "physics"]
+        vs = dict(zip(fitted, self.fits.at(u_km, fitted), strict=True)) if fitted else {}
+        if "physics" in names or (fitted and self.rest.size):
+            phys = self.physics(u_km)
+            if fitted and self.rest.size:
+                cols = phys[:, self.rest]
+                for v in vs.values():
+                    v[:, self.rest] = cols
+        return [phys.copy() if s == "physics" else vs[s] for s in names]
+
+
+def _before_shape_deltas(distance_km, amplitude_um, physics_rate, shapes=mc.SHAPES):
+    """model_choice.shape_deltas before (on the fits and the ``at`` before)."""
+    import functools
+
+    rate = np.asarray(physics_rate, dtype=float)
+    sig = mc.signal_orders(amplitude_um)
+    fits = {}
+    if sig.any():
+        fits = _before_fit_order_shapes(
+            distance_km, mc._levels(amplitude_um), [s for s in shapes if s != "physics"]
+        )
+    out = _BeforeShapeDeltas(rate, fits, np.flatnonzero(~sig))
+    if "physics" in shapes:
+        out["physics"] = out.physics
+    for name in fits:
+        out[name] = functools.partial(out._shaped, name)
+    return out
+
+
+def _before_skill_records(
+    mileage_km, amplitude_um, growth_db_per_1000km, *, prior=None,
+    max_origins: int = mc.MAX_ORIGINS, order_error: bool = False,
+):  # fmt: skip
+    """model_choice.skill_records before (the shapes' values stacked from ``at``)."""
+    from wheelpoly_core.errors import WheelpolyError
+
+    d = np.asarray(mileage_km, dtype=float)
+    a = np.asarray(amplitude_um, dtype=float)
+    g = np.asarray(growth_db_per_1000km, dtype=float)
+    k = d.size
+    if k < 3:
+        return mc.SkillRecords.empty()
+    lv = mc._levels(a)
+    bmax = lv.max(axis=1)
+    hs, es = [], []
+    for t in range(max(2, k - int(max_origins)), k):
+        own = None
+        if t >= cb.MIN_PROFILES:
+            try:
+                own = cb.fit_wheel(d[:t], a[:t], g, order_error=order_error)
+            except (WheelpolyError, ValueError, FloatingPointError):
+                own = None
+        deltas = _before_shape_deltas(d[:t], a[:t], cb.calibrate(own, prior).order_rates(g)[0])
+        u = d[t:] - d[t - 1]
+        row = np.full((u.size, len(mc.SHAPES)), np.nan)
+        cols = [i for i, s in enumerate(mc.SHAPES) if s in deltas and t >= mc.min_points(s)]
+        if cols:
+            v = np.stack(deltas.at(u, [mc.SHAPES[i] for i in cols]))  # (S, P, J)
+            row[:, cols] = (bmax[t:] - (lv[t - 1] + v).max(axis=2)).T
+        hs.append(u)
+        es.append(row)
+    h = np.round(np.concatenate(hs)[-mc.MAX_RECORDS :], 1)
+    e = np.round(np.vstack(es)[-mc.MAX_RECORDS :], 4)
+    return mc.SkillRecords(h, e)
+
+
+@pytest.fixture(scope="module")
+def histories():
+    # two wheels of every family (seeded), their profiles analysed as uploads are
+    return [syn.history_of(w) for w in syn.synthetic_wheels(2, seed=2031)]
+
+
+def _band(histories):
+    from wheelpoly_core.prognosis.history import band_amplitudes
+
+    return [(np.asarray(h.mileage_km, float), band_amplitudes(h, (10, 30))) for h in histories]
+
+
+#: Distances beyond the last profile [km]: 0, the crossing searches' range, and far enough
+#: that the ±400 dB clip acts on the fast shapes.
+_U = np.array([0.0, 1.0, 850.0, 12_345.6, 1e5, 4e5, 3e6, 1e9])
+
+
+def _corner_cases():
+    """(distance_km, amplitude_um) of histories the synthetic fleet may not have."""
+    rng = np.random.default_rng(17)
+    out = []
+    a6 = np.abs(rng.normal(2.0, 0.3, (6, 6))) * np.linspace(1, 30, 6)[:, None]
+    a6b = a6.copy()
+    a6b[:, [2, 4]] = 0.05  # two orders in the background: their physics columns
+    d6 = np.array([1_000.0, 9_000.0, 21_000.0, 30_000.0, 30_050.0, 44_000.0])  # a repeat
+    out += [(d6, a6), (d6, a6b), (d6, a6[:, :1]), (d6, a6b[:, 2:3]), (d6, a6[:, 3:5])]
+    # repeats at the end (the last group of 3) and in both last groups
+    out.append((np.array([0.0, 20_000.0, 40_000.0, 40_020.0, 40_099.0]), a6[:5]))
+    out.append((np.array([0.0, 20_000.0, 20_050.0, 40_000.0, 40_020.0]), a6[:5]))
+    out.append((np.array([5_000.0, 5_040.0, 5_080.0]), a6[:3]))  # one group: no ``recent``
+    out.append((np.array([3_000.0, 3_000.0, 3_000.0, 3_000.0]), a6[:4]))  # one distance
+    for k in (2, 3, 4):  # the exact quadratic (3), polyfit's (4)
+        out.append((np.linspace(0.0, 60_000.0, k), a6[:k]))
+    # a fast decay and a fast growth: the laws clip and linear_um floors
+    out.append((np.array([0.0, 1e4, 2e4, 3e4, 4e4]), np.array([[30.0, 0.2], [10.0, 2.0],
+                [3.0, 20.0], [1.0, 200.0], [0.3, 2000.0]])))  # fmt: skip
+    return out
+
+
+def _levels_cases(histories):
+    return [(d, mc._levels(a)) for d, a in _band(histories) + _corner_cases()]
+
+
+def test_fitted_shapes_equal_the_formulation_before(histories):
+    n_shapes = clipped = 0
+    for d, lv in _levels_cases(histories):
+        for k in range(2, d.size + 1):
+            new, old = shp.fit_order_shapes(d[:k], lv[:k]), _before_fit_order_shapes(d[:k], lv[:k])
+            assert list(new) == list(old)
+            names = list(new)
+            n_shapes += len(names)
+            for s in names:
+                assert np.array_equal(new[s](_U), old[s](_U), equal_nan=True), (s, k)
+            for got, want in zip(new.at(_U, names), old.at(_U, names), strict=True):
+                assert np.array_equal(got, want, equal_nan=True)
+            clipped += sum(int((np.abs(v) == 400.0).any()) for v in old.at(_U, names))
+    assert n_shapes > 500
+    assert clipped > 50  # the ±400 dB clip acted on many of them
+
+
+@pytest.mark.parametrize(
+    "names",
+    [list(mc.SHAPES), ["rate", "quadratic", "rm_law", "linear_um", "recent"], ["physics"],
+     ["recent", "physics", "rate"], ["linear_um", "rate"], ["quadratic"]],
+)  # fmt: skip
+def test_stacked_shape_deltas_equal_the_formulation_before(histories, names):
+    rates = np.linspace(-0.3, 1.2, 21)
+    checked = 0
+    for d, a in _band(histories) + _corner_cases():
+        r = rates[: a.shape[1]]
+        for k in range(2, d.size + 1):
+            new, old = mc.shape_deltas(d[:k], a[:k], r), _before_shape_deltas(d[:k], a[:k], r)
+            assert list(new) == list(old)
+            ns = [s for s in names if s in new]
+            if not ns:
+                continue
+            got, want = new.stacked(_U, ns), np.stack(old.at(_U, ns))
+            assert got.shape == want.shape == (len(ns), _U.size, a.shape[1])
+            assert np.array_equal(got, want, equal_nan=True)
+            assert np.array_equal(np.signbit(got), np.signbit(want))
+            for g, w in zip(new.at(_U, ns), old.at(_U, ns), strict=True):
+                assert np.array_equal(g, w, equal_nan=True)
+            for s in ns:
+                assert np.array_equal(new[s](_U), old[s](_U), equal_nan=True)
+            checked += 1
+    assert checked > 20
+    assert new.at(_U, []) == []
+
+
+def test_held_out_records_equal_the_formulation_before(histories):
+    g = np.full(21, 0.05)
+    prior = cb.fleet_prior(
+        [cb.fit_wheel(d, a, g) for d, a in _band(histories) if d.size >= cb.MIN_PROFILES]
+    )
+    n = 0
+    for d, a in _band(histories) + _corner_cases()[:2]:
+        for p in (None, prior):
+            new = mc.skill_records(d, a, g[: a.shape[1]], prior=p)
+            old = _before_skill_records(d, a, g[: a.shape[1]], prior=p)
+            assert np.array_equal(new.horizon_km, old.horizon_km)
+            assert np.array_equal(new.error_db, old.error_db, equal_nan=True)
+            n += new.n
+    assert n > 100
+
+
+def test_quadratic_least_squares_is_np_polyfit():
+    rng = np.random.default_rng(3)
+    for k, j in ((4, 1), (5, 21), (7, 21), (40, 3)):
+        x = np.sort(rng.uniform(-80.0, 0.0, k))
+        x[-1] = 0.0
+        for y in (rng.normal(20.0, 5.0, (k, j)), np.zeros((k, j)), -np.zeros((k, j))):
+            assert np.array_equal(shp._polyfit2(x, y), np.polyfit(x, y, 2))
+    # rank-deficient (two distinct distances): the same minimum-norm solution, no warning
+    x = np.array([-20.0, -20.0, 0.0, 0.0])
+    y = rng.normal(size=(4, 3))
+    with pytest.warns(np.exceptions.RankWarning):
+        want = np.polyfit(x, y, 2)
+    assert np.array_equal(shp._polyfit2(x, y), want)
+
+
+def test_repeat_groups_equal_numpy_diff():
+    rng = np.random.default_rng(5)
+    for _ in range(300):
+        k = int(rng.integers(1, 12))
+        x = np.cumsum(rng.choice([0.0, 0.02, 0.0999, 0.1, 0.10001, 7.0], size=k))
+        got, want = shp._last_two_groups(x), _before_last_two_groups(x)
+        assert (got is None) == (want is None)
+        if got is not None:
+            assert np.array_equal(got, want)
+    # 0.1 Mm apart is a new group (≥ 100 km), 0.0999 is not
+    assert np.array_equal(shp._last_two_groups(np.array([0.0, 0.1, 0.1999])), [0, 1, 2])
+    assert shp._last_two_groups(np.array([0.0, 0.0999])) is None
