@@ -483,7 +483,13 @@ def _mixture(lm: LevelModel, band_idx: np.ndarray, plan, risk: float):
     batch = None
     fitted = [s for s in names if s != "physics"]
     at = getattr(plan.deltas, "at", None)
-    if fitted and at is not None:  # every component at a probe in one pass, the same values
+    stacked = getattr(plan.deltas, "stacked", None)
+    if fitted and stacked is not None:  # every component at a probe in one (S, P, J) array
+
+        def batch(u):
+            return stacked(u, names, physics)
+
+    elif fitted and at is not None:  # every component at a probe in one pass, the same values
 
         def batch(u):
             vs = iter(at(u, fitted))

@@ -250,16 +250,18 @@ class ShapeDeltas(dict):
         values the callables give."""
         return list(self.stacked(u_km, names)) if len(names) else []
 
-    def stacked(self, u_km, names) -> np.ndarray:
+    def stacked(self, u_km, names, physics=None) -> np.ndarray:
         """(S, P, J): Δ_s(u) of each s in *names* (non-empty), the values the callables
         give, in one array: the fitted laws' values stacked (``ShapeFits.raw``), clipped in
         one pass, the physics columns of the orders below the background set in one
         assignment for all shapes (each shape's clip and assignment before: the same
-        elementwise operations on the same numbers)."""
+        elementwise operations on the same numbers). *physics*: the callable u → (P, J) of
+        the ``physics`` row (default :meth:`physics`; a forecast's own rates)."""
         u = np.asarray(u_km, dtype=float)
         fitted = [i for i, s in enumerate(names) if s != "physics"]
         raw = iter(self.fits.raw(_column_mm(u), [names[i] for i in fitted]) if fitted else ())
-        out = np.array([self.physics(u) if s == "physics" else next(raw) for s in names])
+        phys = self.physics if physics is None else physics
+        out = np.array([phys(u) if s == "physics" else next(raw) for s in names])
         if not fitted:
             return out
         lo, hi = fitted[0], fitted[-1] + 1

@@ -193,8 +193,9 @@ class MixtureLevelModel:
     components: tuple  # ((weight, Δ callable u_km → (P, J)), ...)
     physics_weight: float
     conformal: Any = None
-    #: optional u → [Δ of each component] in one pass (the components' own values)
-    batch: Callable[[np.ndarray], list] | None = field(default=None, repr=False, compare=False)
+    #: optional u → [Δ of each component] in one pass (the components' own values), a list
+    #: or the (S, P, J) array of them stacked in the order of ``components``
+    batch: Callable[[np.ndarray], Any] | None = field(default=None, repr=False, compare=False)
     _memo: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
@@ -207,14 +208,23 @@ class MixtureLevelModel:
         key = d.tobytes()
         hit = self._memo.get(key)
         if hit is None:
-            if self.batch is None:
-                parts = [(w, f(d)) for w, f in self.components]
-            else:
-                parts = list(zip((w for w, _ in self.components), self.batch(d), strict=True))
-            mix = sum(w * v for w, v in parts)
+            vals = None if self.batch is None else self.batch(d)
             spread2 = None
-            if self.conformal is None:
-                spread2 = sum(w * (v - mix) ** 2 for w, v in parts)
+            if isinstance(vals, np.ndarray):  # stacked (S, P, J): the sums below in one
+                # reduction each, over the components in order from 0.0 (initial): the
+                # same additions of the same products as the sums of the list
+                w = np.array([w for w, _ in self.components])[:, None, None]
+                mix = np.add.reduce(w * vals, axis=0, initial=0.0)
+                if self.conformal is None:
+                    spread2 = np.add.reduce(w * (vals - mix) ** 2, axis=0, initial=0.0)
+            else:
+                if vals is None:
+                    parts = [(w, f(d)) for w, f in self.components]
+                else:
+                    parts = list(zip((w for w, _ in self.components), vals, strict=True))
+                mix = sum(w * v for w, v in parts)
+                if self.conformal is None:
+                    spread2 = sum(w * (v - mix) ** 2 for w, v in parts)
             if len(self._memo) >= 8:
                 self._memo.pop(next(iter(self._memo)))
             hit = self._memo[key] = (mix, spread2)

@@ -9,6 +9,7 @@ orders in the background, 2–4 profiles, one distance, clipped extrapolations).
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Any
 
@@ -311,3 +312,85 @@ def test_repeat_groups_equal_numpy_diff():
     # 0.1 Mm apart is a new group (≥ 100 km), 0.0999 is not
     assert np.array_equal(shp._last_two_groups(np.array([0.0, 0.1, 0.1999])), [0, 1, 2])
     assert shp._last_two_groups(np.array([0.0, 0.0999])) is None
+
+
+def _list_batch(plan, names, physics):
+    """forecast._mixture's batch before: the components as a list (``at``)."""
+    fitted = [s for s in names if s != "physics"]
+
+    def batch(u):
+        vs = iter(plan.deltas.at(u, fitted))
+        return [physics(u) if s == "physics" else next(vs) for s in names]
+
+    return batch
+
+
+@pytest.mark.parametrize("conformal", [True, False])
+def test_mixture_of_the_stacked_components_equals_the_sums_of_the_list(histories, conformal):
+    """MixtureLevelModel's mixture Σ w_s Δ_s and spread Σ w_s (Δ_s − Δ̄)² of the stacked
+    components (one reduction from 0.0 over the components in order) against the sums of
+    the list before, and every scenario's offsets: bit for bit, the sign of zeros included
+    (Δ = −0 at u = 0 for a decaying order), for every wheel of the synthetic fleet, with the
+    conformal band and with the model's (the spread), at one probe, at two, on a grid."""
+    import dataclasses
+
+    from wheelpoly_core.prognosis import forecast as fmod
+    from wheelpoly_core.prognosis import trajectory as tr
+
+    b = np.arange(9, 30)
+    rng = np.random.default_rng(11)
+    ds = (np.array([0.0]), np.array([0.0, 1.5]), np.array([2_499.9995, 2_500.0005]),
+          np.linspace(0.0, 400_000.0, 41))  # fmt: skip
+    n_mixed = n_conformal = 0
+    band = _band(histories)
+    g = rng.normal(0.05, 0.1, 21)  # decaying orders too
+    records = [mc.skill_records(d_km, a, g) for d_km, a in band]
+    for i, (d_km, a) in enumerate(band):
+        fleet = mc.SkillRecords.concat(records[:i] + records[i + 1 :])
+        plan = mc.plan_shapes(d_km, a, g, 1.3, own=records[i], fleet=fleet)
+        base = tr.LevelModel(rng.normal(10, 3, 40), rng.normal(0.3, 0.4, 40),
+                             np.abs(rng.normal(0.1, 0.05, 40)),
+                             np.abs(rng.normal(0.1, 0.05, 40)),
+                             np.abs(rng.normal(1.0, 0.3, 40)))  # fmt: skip
+        new, _ = fmod._mixture(base, b, plan, 0.1)
+        if not conformal:
+            new = dataclasses.replace(new, conformal=None, _memo={})
+        names = [s for s, w in plan.weights.weights.items()
+                 if w > 0 and (s == "physics" or s in plan.deltas)]  # fmt: skip
+        phys = next((f for _, f in new.components if not isinstance(f, functools.partial)), None)
+        if new.batch is None or phys is None or len(names) < 2:
+            continue
+        old = dataclasses.replace(new, batch=_list_batch(plan, names, phys), _memo={})
+        n_mixed += 1
+        n_conformal += new.conformal is not None
+        for d in ds:
+            (m1, s1), (m0, s0) = new._mix(d), old._mix(d)
+            assert isinstance(new.batch(d), np.ndarray)
+            assert np.array_equal(m1, m0) and np.array_equal(np.signbit(m1), np.signbit(m0))
+            if new.conformal is not None:
+                assert s1 is None and s0 is None
+            else:
+                assert np.array_equal(s1, s0) and np.array_equal(np.signbit(s1), np.signbit(s0))
+            got, want = new.offsets_all(d), old.offsets_all(d)
+            for w in want:
+                assert np.array_equal(got[w], want[w]), w
+    assert n_mixed >= 6
+    assert n_conformal == (n_mixed if conformal else 0)
+
+
+def test_mixture_of_stacked_zeros_keeps_the_sums_sign():
+    """Σ w_s Δ_s from 0.0 as the list's sum: components all −0 (every shape decaying, at
+    u = 0) give +0 as ``sum`` does (0 + −0), not the −0 a reduction without it would."""
+    from wheelpoly_core.prognosis import trajectory as tr
+
+    base = tr.LevelModel(np.zeros(3), -np.ones(3), np.ones(3), np.ones(3), np.ones(3))
+    vals = np.full((3, 2, 2), -0.0)
+    vals[1, 1, 1] = 2.5
+    comps = tuple((w, None) for w in (0.5, 0.25, 0.25))
+    mix = tr.MixtureLevelModel(base, np.array([1, 2]), comps, 0.5, None, lambda d: vals.copy())
+    want = sum(w * v for (w, _), v in zip(comps, vals, strict=True))
+    got, spread2 = mix._mix(np.array([0.0, 0.0]))
+    assert np.array_equal(got, want) and np.array_equal(np.signbit(got), np.signbit(want))
+    assert not np.signbit(got).any() and got[1, 1] == 0.625
+    want2 = sum(w * (v - want) ** 2 for (w, _), v in zip(comps, vals, strict=True))
+    assert np.array_equal(spread2, want2)
