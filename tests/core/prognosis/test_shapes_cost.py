@@ -380,7 +380,7 @@ def test_mixture_of_the_stacked_components_equals_the_sums_of_the_list(histories
 
 def test_mixture_of_stacked_zeros_keeps_the_sums_sign():
     """Σ w_s Δ_s from 0.0 as the list's sum: components all −0 (every shape decaying, at
-    u = 0) give +0 as ``sum`` does (0 + −0), not the −0 a reduction without it would."""
+    u = 0) give +0 as ``sum`` does (0 + −0); the spread likewise."""
     from wheelpoly_core.prognosis import trajectory as tr
 
     base = tr.LevelModel(np.zeros(3), -np.ones(3), np.ones(3), np.ones(3), np.ones(3))
