@@ -635,6 +635,18 @@ class StartAnalysis:
     mean_radius_m: float
     partial: bool = False
 
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready: N angles, the mean radius [m], the order rows and each track's
+        profile [µm] (for inspection; a forecast reads the object)."""
+        return {
+            "n_angles": self.n_angles,
+            "mean_radius_m": self.mean_radius_m,
+            "orders": self.orders.rows(),
+            "partial": self.partial,
+            "tracks": [{"profile_um": np.asarray(t.profile_um, float).tolist()}
+                       for t in self.tracks],
+        }  # fmt: skip
+
 
 def analyze_start(
     profile: RoughnessProfile,

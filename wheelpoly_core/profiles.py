@@ -40,6 +40,7 @@ __all__ = [
     "RobustClosureOptions",
     "RoughnessProfile",
     "closure_drift",
+    "closure_profile",
     "curvature_process",
     "dip_support",
     "fit_closure",

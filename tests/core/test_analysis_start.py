@@ -189,3 +189,18 @@ def test_closure_profile_equals_fit_closure(shared_reference):
             full = profiles.fit_closure(r, **kw)
             assert np.array_equal(p, full.profile_um) and p.dtype == full.profile_um.dtype
             assert np.array_equal(spec, full.spectrum)
+
+
+def test_start_analysis_to_dict_is_the_full_analysis_part(shared_reference):
+    """``StartAnalysis.to_dict`` gives what ``ProfileAnalysis.to_dict`` gives of the same
+    record (N angles, mean radius, order rows) and each track's profile as the full analysis
+    holds it."""
+    _, prof = _exports(shared_reference)[0]
+    full = analyze_profile(prof, third_octave=False, flats=False)
+    d, f = analyze_start(prof).to_dict(), full.to_dict()
+    assert (d["n_angles"], d["mean_radius_m"], d["orders"]) == (
+        f["n_angles"], f["mean_radius_m"], f["orders"]
+    )  # fmt: skip
+    assert d["partial"] is False and len(d["tracks"]) == len(full.tracks)
+    for t, ft in zip(d["tracks"], full.tracks, strict=True):
+        assert t["profile_um"] == np.asarray(ft.profile_um, float).tolist()
