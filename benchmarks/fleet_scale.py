@@ -56,6 +56,26 @@ import service_load as sl  # noqa: E402  (the keep-alive GET client and the load
 from app import demo  # noqa: E402
 
 
+def cpu_times() -> list[int] | None:
+    """The machine's CPU times from ``/proc/stat`` (user, nice, system, idle, iowait, irq,
+    softirq, steal; Linux only, else None)."""
+    try:
+        with open("/proc/stat") as f:
+            return [int(x) for x in f.readline().split()[1:9]]
+    except (OSError, ValueError):
+        return None
+
+
+def steal(before: list[int] | None) -> str:
+    """The share of the machine's CPU time since *before* that the hypervisor gave to others
+    (steal): a VM's wall times follow it (docs/decisions/fleet.md, "in 8 minutes")."""
+    after = cpu_times()
+    if before is None or after is None:
+        return "steal n/a"
+    d = [a - b for a, b in zip(after, before, strict=True)]
+    return f"steal {100.0 * d[7] / max(1, sum(d)):.0f} %"
+
+
 def load() -> str:
     return "load {:.1f}/{:.1f}/{:.1f}".format(*os.getloadavg())
 
@@ -682,10 +702,12 @@ def one_fleet(n: int, args) -> dict:
                       f"{wall / (64 * n) * 1e3:.1f} ms per wheel; coordinator CPU {cpu:.1f} s "
                       f"[{load()}]", flush=True)  # fmt: skip
         if args.fleet_job == "dask2":
+            times = cpu_times()
             wall = fleet_job_dask(url, tmp, 2, plain=args.plain_workers)
             row["fleet_dask2_s"] = wall
             print(f"fleet job on 2 Dask workers (cold workers, no warm-up run): {wall:.1f} s, "
-                  f"{wall / (64 * n) * 1e3:.1f} ms per wheel  [{load()}]", flush=True)  # fmt: skip
+                  f"{wall / (64 * n) * 1e3:.1f} ms per wheel  [{load()}, {steal(times)}]",
+                  flush=True)  # fmt: skip
         fj = fleet_job(url, tmp, dask) if args.fleet_job == "all" else None
         if fj is not None:
             row |= {f"fleet_{k}": v for k, v in fj.items()}
