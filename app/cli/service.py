@@ -238,6 +238,8 @@ def run_jobs(
     if poll_s is not None and not (0.05 <= poll_s <= 3600):
         fail(f"--poll-s {poll_s:g}: give 0.05 to 3600 seconds")
     settings = _settings(data_dir, database_url, run_jobs=True)
+    if settings.database_url is None:  # the default SQLite file, as `db upgrade` makes it
+        settings.data_dir.mkdir(parents=True, exist_ok=True)
     url = settings.effective_database_url
     try:
         if settings.migrate_on_startup:

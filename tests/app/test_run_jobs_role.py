@@ -75,3 +75,37 @@ def test_run_jobs_refuses_a_bad_poll_interval_and_a_bad_setting(monkeypatch):
     monkeypatch.setenv("WHEELPOLY_FORECAST_LEASE_S", "-1")
     r = CliRunner().invoke(cli, ["run-jobs"])
     assert r.exit_code != 0 and "WHEELPOLY_FORECAST_LEASE_S" in r.output
+
+
+def test_run_jobs_on_a_fresh_data_dir_makes_it_and_names_an_unreachable_database(tmp_path):
+    """A careless start: the default SQLite file's directory does not exist yet (made, as
+    ``db upgrade`` makes it), or the database cannot be reached (one line naming it)."""
+    from app.cli import cli
+
+    fresh = tmp_path / "not-yet"
+    r = CliRunner().invoke(cli, ["run-jobs", "--data-dir", str(fresh), "--poll-s", "0.05"],
+                           env={"WHEELPOLY_FORECAST_LEASE_S": "-1"})  # fmt: skip
+    assert r.exit_code != 0 and "WHEELPOLY_FORECAST_LEASE_S" in r.output  # settings first
+    bad = "postgresql+psycopg://nobody@127.0.0.1:1/x"
+    r = CliRunner().invoke(cli, ["run-jobs", "--database-url", bad])
+    assert r.exit_code != 0 and "cannot start: database" in r.output and "127.0.0.1" in r.output
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if not k.startswith("WHEELPOLY_")}
+    proc = subprocess.Popen(
+        [sys.executable, "-c", "from app.cli import cli; cli()", "run-jobs", "--data-dir",
+         str(fresh), "--poll-s", "0.2"],
+        stderr=subprocess.PIPE, text=True, env=env,
+    )  # fmt: skip
+    try:
+        first = proc.stderr.readline()  # (printed once the database answered)
+        assert "running forecast jobs of sqlite" in first, first
+        proc.send_signal(signal.SIGTERM)  # a stop: the runner stops, the command returns
+        rest = proc.communicate(timeout=60)[1]
+    finally:
+        proc.kill()
+    assert proc.returncode == 0, rest
+    assert (fresh / "wheelpoly.db").is_file() and "stopped" in rest
