@@ -408,7 +408,7 @@ class QueueRunner:
 def make_runner(session_factory: sessionmaker, settings) -> JobRunner:
     """:class:`QueueRunner` when ``settings.run_jobs`` is false; else the Dask runner when
     ``settings.dask_scheduler`` is set, else the in-process one."""
-    if not getattr(settings, "run_jobs", True):
+    if not settings.run_jobs:
         return QueueRunner(session_factory, settings)
     if settings.dask_scheduler:
         from app.jobs.dask_runner import DaskRunner

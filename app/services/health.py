@@ -35,6 +35,7 @@ from sqlalchemy.orm import Session
 
 from app.core.config import Settings
 from app.core.wording import calibration_words, limit_words, mode_words
+from app.db import order_amplitudes
 from app.db import repositories as repo
 from app.db.base import utcnow
 from app.db.models import PLAN_NO_DAY, PLAN_NO_DISTANCE_KM, Profile, Wheel, WheelHealth
@@ -108,11 +109,8 @@ def column_band_maximum(row, low: int, high: int) -> tuple[int, float] | None:
     blob, order, level = row.order_amplitudes_um, row.band_max_order, row.band_max_level_db
     if blob is None or order is None or level is None or not 1 <= low <= order <= high:
         return None
-    a = np.frombuffer(blob, dtype="<f8")
-    if high > a.shape[0]:
-        return None
-    seg = a[low - 1 : high]
-    if not (np.isfinite(seg).all() and (seg > 0).all()):
+    seg = order_amplitudes.band(blob, (low, high))  # (None: an order missing or not finite)
+    if seg is None or not (seg > 0).all():
         return None
     k = int(np.argmax(seg))
     top = float(seg[k])
