@@ -69,7 +69,8 @@ def _startup(app: FastAPI) -> None:
         previous.stop()
     app.state.shape_chooser = ShapeChooser(app.state.sessionmaker, settings)
     app.state.shape_chooser.start()  # the fleet's shape choice, re-made in the background
-    if settings.forecast_on_upload == "deferred":  # refreshes queued before a stop
+    if settings.forecast_on_upload == "deferred" and settings.forecast_refresh_drain:
+        # refreshes queued before a stop
         from app.services.forecasts import drain_later
 
         drain_later(app.state.engine, settings)

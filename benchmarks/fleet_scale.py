@@ -18,7 +18,9 @@ For each fleet size N the script
    time per request (all its processes) and PostgreSQL's — and the service's peak memory
    (VmHWM, the largest of its processes). Deferred: also the time until the queue is empty
    after the last upload, the rate counting it, and the largest age of the oldest queued
-   request seen (its staleness; sampled every 50 ms).
+   request seen (its staleness; sampled every 50 ms). ``--upload-modes`` may add
+   ``deferred-apart``: deferred, the queue drained by a ``wheelpoly run-jobs`` process beside
+   the service (``WHEELPOLY_FORECAST_REFRESH_DRAIN=false`` in the service; ``--drain-nice``).
 
 Usage::
 
@@ -433,6 +435,40 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+#: the upload mode whose refreshes are drained by a ``wheelpoly run-jobs`` process beside
+#: the service (``WHEELPOLY_FORECAST_REFRESH_DRAIN=false`` in the service's processes)
+APART = "deferred-apart"
+
+
+def server_env(url: str, tmp: Path, mode: str, root: Path) -> dict[str, str]:
+    """The environment of the measured service (and of its drain process) for *mode*."""
+    env = os.environ | {
+        "WHEELPOLY_DATABASE_URL": url, "WHEELPOLY_DATA_DIR": str(tmp),
+        "WHEELPOLY_FORECAST_ON_UPLOAD": "deferred" if mode == APART else mode,
+        "WHEELPOLY_MIGRATE_ON_STARTUP": "0", "OPENBLAS_NUM_THREADS": "1",
+        "PYTHONPATH": str(root),
+    }  # fmt: skip
+    if mode == APART:
+        env["WHEELPOLY_FORECAST_REFRESH_DRAIN"] = "false"
+    return env
+
+
+def start_drainer(url: str, tmp: Path, repo: Path | None, nice: int) -> subprocess.Popen:
+    """``wheelpoly run-jobs`` beside the service (mode :data:`APART`): it drains the
+    refresh queue the service's processes fill; started under ``nice -n NICE``."""
+    root = Path(repo or HERE.parent).resolve()
+    cmd = [sys.executable, "-c", "from app.cli import cli; cli()", "run-jobs"]
+    if nice:
+        cmd = ["nice", "-n", str(nice), *cmd]
+    proc = subprocess.Popen(cmd, env=server_env(url, tmp, APART, root), cwd=root,
+                            stderr=subprocess.PIPE, text=True)  # fmt: skip
+    line = proc.stderr.readline()  # printed once its database answered
+    if "running forecast jobs" not in line:
+        proc.kill()
+        raise RuntimeError(f"the drain process did not start: {line.strip()}")
+    return proc
+
+
 def start_server(
     url: str, tmp: Path, mode: str, workers: int = 1, repo: Path | None = None
 ) -> tuple[subprocess.Popen, str]:
@@ -440,11 +476,7 @@ def start_server(
     worker processes (``wheelpoly serve --workers N`` runs the same)."""
     port = free_port()
     root = Path(repo or HERE.parent).resolve()
-    env = os.environ | {
-        "WHEELPOLY_DATABASE_URL": url, "WHEELPOLY_DATA_DIR": str(tmp),
-        "WHEELPOLY_FORECAST_ON_UPLOAD": mode, "WHEELPOLY_MIGRATE_ON_STARTUP": "0",
-        "OPENBLAS_NUM_THREADS": "1", "PYTHONPATH": str(root),
-    }  # fmt: skip
+    env = server_env(url, tmp, mode, root)
     proc = subprocess.Popen(
         [sys.executable, "-m", "uvicorn", "app.main:create_app", "--factory", "--host",
          "127.0.0.1", "--port", str(port), "--log-level", "warning",
@@ -731,6 +763,12 @@ def one_fleet(n: int, args) -> dict:
         parts = [items[i * per : (i + 1) * per] for i in range(len(modes))]
         for mode, part in zip(modes, parts, strict=True):
             proc, base = start_server(url, tmp, mode, args.upload_workers, args.server_repo)
+            drainer = (start_drainer(url, tmp, args.server_repo, args.drain_nice)
+                       if mode == APART else None)  # fmt: skip
+
+            def cpu_s_all(proc=proc, drainer=drainer) -> float:  # the service and its drain
+                return cpu_s(proc.pid) + (cpu_s(drainer.pid) if drainer else 0.0)
+
             warm, part = part[: args.upload_warmup], part[args.upload_warmup :]
             try:
                 memory(proc.pid, "start")
@@ -750,29 +788,37 @@ def one_fleet(n: int, args) -> dict:
                     row["health_closed_rate"] = res[2].n / res[2].seconds
                     print(f"server CPU per read {row['read_cpu_ms']:.2f} ms", flush=True)
                 if warm:  # a fresh server's first uploads: connections, statement caches
-                    c0 = cpu_s(proc.pid)
+                    c0 = cpu_s_all()
                     w = asyncio.run(uploads(base, keys["uploader"], warm, f"warm-up, {mode}"))
-                    c1 = cpu_s(proc.pid)
+                    c1 = cpu_s_all()
                     print(w.line(), f"server CPU {(c1 - c0) * 1e3 / max(w.n, 1):.1f} ms/upload "
                           "(untimed warm-up)", flush=True)  # fmt: skip
-                watch = QueueWatch(url) if mode == "deferred" else None
-                c0, p0, t0 = cpu_s(proc.pid), postgres_cpu_s(), time.perf_counter()
+                if drainer is not None and warm:  # the warm-up's refreshes done first
+                    first = QueueWatch(url)
+                    first.drained()
+                    first.close()
+                watch = QueueWatch(url) if mode in ("deferred", APART) else None
+                d0 = cpu_s(drainer.pid) if drainer else 0.0
+                c0, p0, t0 = cpu_s_all(), postgres_cpu_s(), time.perf_counter()
                 up = asyncio.run(uploads(base, keys["uploader"], part, f"uploads, refresh {mode}"))
-                c1, p1 = cpu_s(proc.pid), postgres_cpu_s()
-                print(up.line(), f"server CPU {(c1 - c0) * 1e3 / max(up.n, 1):.1f} ms/upload, "
-                      f"PostgreSQL {(p1 - p0) * 1e3 / max(up.n, 1):.1f} ms/upload "
+                c1, p1 = cpu_s_all(), postgres_cpu_s()
+                d1 = cpu_s(drainer.pid) if drainer else 0.0
+                apart = (f" (of which the drain process {(d1 - d0) * 1e3 / max(up.n, 1):.1f}, "
+                         f"nice {args.drain_nice})" if drainer else "")  # fmt: skip
+                print(up.line(), f"server CPU {(c1 - c0) * 1e3 / max(up.n, 1):.1f} ms/upload"
+                      f"{apart}, PostgreSQL {(p1 - p0) * 1e3 / max(up.n, 1):.1f} ms/upload "
                       f"({args.upload_workers} worker(s)) [{load()}]", flush=True)  # fmt: skip
                 row[f"upload_{mode}_rate"] = up.n / up.seconds
                 row[f"upload_{mode}_p99_ms"] = pct(up.latencies_ms, 99)
                 row[f"upload_{mode}_cpu_ms"] = (c1 - c0) * 1e3 / max(up.n, 1)
                 if watch is not None:  # the refreshes the timed window left queued
                     tail = watch.drained()
-                    c2, p2 = cpu_s(proc.pid), postgres_cpu_s()
+                    c2, p2 = cpu_s_all(), postgres_cpu_s()
                     watch.close()
                     wall = time.perf_counter() - t0
-                    row["upload_deferred_drained_rate"] = up.n / wall
-                    row["upload_deferred_max_age_s"] = watch.max_age_s
-                    print(f"  deferred: queue empty {tail:.2f} s after the last upload; "
+                    row[f"upload_{mode}_drained_rate"] = up.n / wall
+                    row[f"upload_{mode}_max_age_s"] = watch.max_age_s
+                    print(f"  {mode}: queue empty {tail:.2f} s after the last upload; "
                           f"{up.n / wall:.1f} uploads/s counting the drain; server CPU with "
                           f"the drain {(c2 - c0) * 1e3 / max(up.n, 1):.1f} ms/upload, "
                           f"PostgreSQL {(p2 - p0) * 1e3 / max(up.n, 1):.1f}; oldest queued "
@@ -787,6 +833,9 @@ def one_fleet(n: int, args) -> dict:
             finally:
                 proc.terminate()
                 proc.wait(30)
+                if drainer is not None:
+                    drainer.terminate()
+                    drainer.communicate(timeout=60)
     finally:
         if args.keep:
             print(f"kept: --reuse {schema}:{tmp}", flush=True)
@@ -870,8 +919,11 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--upload-modes",
         default="true,deferred,false",
-        help="the refresh modes measured (WHEELPOLY_FORECAST_ON_UPLOAD), in order",
+        help="the refresh modes measured (WHEELPOLY_FORECAST_ON_UPLOAD), in order; "
+        f"{APART}: deferred, drained by a `wheelpoly run-jobs` process beside the service",
     )
+    ap.add_argument("--drain-nice", type=int, default=0,
+                    help=f"nice value of the drain process of mode {APART}")  # fmt: skip
     ap.add_argument(
         "--server-repo",
         type=Path,
@@ -884,6 +936,10 @@ def main(argv=None) -> int:
     ap.add_argument("--no-reads", action="store_true",
                     help="skip the health and plan page scenarios")  # fmt: skip
     args = ap.parse_args(argv)
+    bad = set(args.upload_modes.split(",")) - {"true", "false", "deferred", APART}
+    if bad:
+        ap.error(f"--upload-modes: unknown {', '.join(sorted(bad))} (true, deferred, "
+                 f"{APART}, false)")  # fmt: skip
     sizes_ = [int(x) for x in args.trainsets.split(",") if x]
     if any(not 1 <= n <= demo.MAX_TRAINSETS for n in sizes_):
         ap.error(f"--trainsets: each 1 to {demo.MAX_TRAINSETS}")

@@ -167,6 +167,23 @@ class Settings(BaseSettings):
         "uploads refresh in their own transaction until the queue catches up (the bound "
         "of a health's staleness).",
     )
+    forecast_refresh_drain: bool = Field(
+        True,
+        description="Deferred refresh: whether this process drains the queue (a background "
+        "thread after each upload's commit). False: the queue is left to `wheelpoly run-jobs` "
+        "(which always drains it) or to another service process; this process still applies "
+        "the back-pressure, from a look at the queue at most every "
+        "forecast_refresh_look_s (docs/decisions/fleet.md, 'The drain in a process of its "
+        "own').",
+    )
+    forecast_refresh_look_s: float = Field(
+        1.0,
+        gt=0,
+        le=60,
+        description="Deferred refresh without a drainer here (forecast_refresh_drain false): "
+        "seconds between two looks at the queue's oldest request [s] (the back-pressure "
+        "starts at most this much later than forecast_refresh_max_lag_s).",
+    )
     forecast_speed_kmh: float = Field(
         300.0, ge=1, le=500, description="Operating speed of the upload-time forecast [km/h]."
     )

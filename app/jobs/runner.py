@@ -434,13 +434,27 @@ def run_jobs_until(session_factory: sessionmaker, settings, stop: threading.Even
     runner of *settings* (in-process or Dask; ``run_jobs`` is implied) sweeps the queue now
     and every *interval_s* (default a third of the lease), claims what is queued and
     re-queues what another process left stale; on *stop* it stops taking jobs and waits for
-    the jobs it runs (their leases keep them from being taken over meanwhile)."""
+    the jobs it runs (their leases keep them from being taken over meanwhile).
+
+    It also drains the deferred forecast refresh queue (:func:`app.services.forecasts.
+    drain_until`, on a thread of its own): service processes started with
+    ``forecast_refresh_drain`` false leave it to this process, so their uploads do not
+    share the GIL with the refreshes; on *stop* the batch being refreshed is committed
+    first."""
+    from app.services.forecasts import drain_until
+
     if not settings.run_jobs:
         settings = settings.model_copy(update={"run_jobs": True})
     runner = make_runner(session_factory, settings)
+    drainer = threading.Thread(
+        target=drain_until, args=(session_factory.kw["bind"], settings, stop),
+        name="wheelpoly-refresh", daemon=True,
+    )  # fmt: skip
     runner.start_sweeping(interval_s)
+    drainer.start()
     try:
         stop.wait()
     finally:
         runner.stop_sweeping()
+        drainer.join()
         runner.shutdown()

@@ -31,6 +31,7 @@ import functools
 import logging
 import math
 import threading
+import time
 from collections import OrderedDict
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -1152,8 +1153,18 @@ DRAIN_BATCH = 4
 
 _in_deferred: contextvars.ContextVar[bool] = contextvars.ContextVar("in_deferred", default=False)
 _pool: ThreadPoolExecutor | None = None
-#: requested_at of the oldest queued refresh at the drainer's last look (None: empty)
+#: requested_at of the oldest queued refresh at this process's last look (None: empty)
 _oldest_pending: list = [None]
+#: time.monotonic() of that look (a process that does not drain looks every
+#: ``forecast_refresh_look_s``)
+_looked_at: list = [-math.inf]
+#: seconds between two looks at an empty queue of :func:`drain_until` (a process that drains
+#: what the service processes queue)
+DRAIN_POLL_S = 0.25
+#: seconds :func:`drain_until` waits after a failed drain (e.g. the database unreachable)
+DRAIN_RETRY_S = 5.0
+#: failed drains of this process (the drain logs each one)
+_drain_failures: list = [0]
 #: drains submitted and not started yet (a drain runs until the queue is empty, so one
 #: waiting is enough: uploads that commit meanwhile add no task)
 _waiting: list = [0]
@@ -1168,26 +1179,40 @@ def _deferred_pool() -> ThreadPoolExecutor:
 
 
 def refresh_lag_s() -> float:
-    """Age of the oldest queued refresh at the drainer's last look [s] (0: none)."""
+    """Age of the oldest queued refresh at this process's last look [s] (0: none)."""
     oldest = _oldest_pending[0]
     return 0.0 if oldest is None else max(0.0, (utcnow() - oldest).total_seconds())
 
 
+def _look(session: Session) -> None:
+    """Read the queue's oldest request (this process's look at the lag)."""
+    _oldest_pending[0] = repo.oldest_refresh(session)
+    _looked_at[0] = time.monotonic()
+
+
 def _lagging(session: Session, s: Settings) -> bool:
-    """Whether the queue lags more than the bound: the drainer's last look, and when that
-    says so, the queue itself read again (the last look may be old: another process's
-    drainer may have emptied the queue since)."""
+    """Whether the queue lags more than the bound: this process's last look (its drainer's,
+    or, in a process that does not drain, a look at most ``forecast_refresh_look_s`` old),
+    and when that says so, the queue itself read again (the last look may be old: another
+    process's drainer may have emptied the queue since)."""
+    if (not s.forecast_refresh_drain
+            and time.monotonic() - _looked_at[0] >= s.forecast_refresh_look_s):  # fmt: skip
+        _look(session)
     if refresh_lag_s() <= s.forecast_refresh_max_lag_s:
         return False
-    _oldest_pending[0] = repo.oldest_refresh(session)
+    _look(session)
     return refresh_lag_s() > s.forecast_refresh_max_lag_s
 
 
 def _defer(session: Session, wheel_id: int, s: Settings) -> None:
-    """Queue *wheel_id*'s refresh in the session's transaction; drain after its commit."""
+    """Queue *wheel_id*'s refresh in the session's transaction; drain after its commit (in
+    this process unless ``forecast_refresh_drain`` is false: then another process drains,
+    e.g. ``wheelpoly run-jobs``, :func:`drain_until`)."""
     from sqlalchemy import event
 
     repo.enqueue_refresh(session, wheel_id)
+    if not s.forecast_refresh_drain:
+        return
     bind = session.get_bind()
 
     def after_commit(_session) -> None:
@@ -1206,10 +1231,12 @@ def drain_later(bind, s: Settings) -> None:
     _deferred_pool().submit(_drain, bind, s, started=True)
 
 
-def _drain(bind, s: Settings, batch: int | None = None, *, started: bool = False) -> int:
+def _drain(bind, s: Settings, batch: int | None = None, *, started: bool = False,
+           stop: threading.Event | None = None) -> int:  # fmt: skip
     """Refresh every queued wheel (forecast, then health), oldest first, *batch* wheels
     (default :data:`DRAIN_BATCH`) per transaction, until no queued wheel is left that this
-    process may claim; returns how many were refreshed."""
+    process may claim (or *stop* is set: after the batch that runs); returns how many were
+    refreshed."""
     from sqlalchemy.orm import sessionmaker as _sm
 
     from app.db.session import writing
@@ -1223,9 +1250,9 @@ def _drain(bind, s: Settings, batch: int | None = None, *, started: bool = False
     factory = _sm(bind=bind)
     n = 0
     try:
-        while True:
+        while stop is None or not stop.is_set():
             with factory() as session:  # a read first: no write transaction for nothing
-                _oldest_pending[0] = repo.oldest_refresh(session)
+                _look(session)
             if _oldest_pending[0] is None:
                 return n
             with factory() as session, writing(session):
@@ -1242,11 +1269,34 @@ def _drain(bind, s: Settings, batch: int | None = None, *, started: bool = False
                 repo.delete_refreshes(session, [w.id for w, _ in claimed])
                 session.commit()
             n += len(claimed)
+        return n
     except Exception:
         log.exception("deferred forecast refresh failed (the queue keeps the wheels)")
+        _drain_failures[0] += 1
         return n
     finally:
         _in_deferred.reset(token)
+
+
+def drain_until(bind, s: Settings, stop: threading.Event, poll_s: float = DRAIN_POLL_S) -> int:
+    """Drain the refresh queue until *stop* is set: what the service processes queue
+    (``forecast_refresh_drain`` false there) is refreshed here, oldest first, in
+    :data:`DRAIN_BATCH` wheels per transaction, and the queue is looked at again every
+    *poll_s* when it is empty (``wheelpoly run-jobs``). A batch that runs when *stop* is set
+    is finished (committed) before this returns; returns how many wheels were refreshed.
+    The refresh follows *s* but always as deferred (the service processes asked for it)."""
+    if s.forecast_on_upload != "deferred":
+        s = s.model_copy(update={"forecast_on_upload": "deferred"})
+    n = 0
+    while not stop.is_set():
+        failures = _drain_failures[0]
+        done = _drain(bind, s, stop=stop)
+        n += done
+        if _drain_failures[0] != failures:  # logged by _drain; the queue keeps the wheels
+            stop.wait(DRAIN_RETRY_S)
+        elif not done:
+            stop.wait(poll_s)
+    return n
 
 
 def wait_deferred(timeout_s: float = 30.0) -> None:

@@ -239,3 +239,82 @@ def test_the_drainer_starts_from_the_uploads_own_analysis(deferred, client, auth
     got = _stored(app)
     assert got == reference
     assert _count(app, WheelForecast) == 1
+
+
+class _OneRound:
+    """A stop event for :func:`fsvc.drain_until` run on the test's thread: its first wait
+    (the queue found empty, or a failed drain) stops the loop and records the timeout."""
+
+    def __init__(self):
+        self.waits: list[float] = []
+
+    def is_set(self) -> bool:
+        return bool(self.waits)
+
+    def wait(self, timeout=None) -> bool:
+        self.waits.append(timeout)
+        return True
+
+
+def test_a_process_that_does_not_drain_leaves_the_queue_to_another(deferred, client, auth,
+                                                                  monkeypatch):  # fmt: skip
+    """``forecast_refresh_drain`` false: the upload queues its wheel and submits no drain;
+    another process's :func:`drain_until` (``wheelpoly run-jobs``, whose own
+    ``forecast_on_upload`` is the default true) refreshes it as deferred, then waits a poll."""
+    app = deferred
+    app.state.settings.forecast_refresh_drain = False
+    drains: list = []
+    monkeypatch.setattr(fsvc, "drain_later", lambda bind, s: drains.append(s))
+    for i, (d, a) in enumerate(HISTORY):
+        _upload(client, auth, d, a, seed=i, day=i + 1)
+    assert drains == [] and _count(app, ForecastRefresh) == 1
+    assert _count(app, WheelForecast) == 0
+    other = app.state.settings.model_copy(
+        update={"forecast_on_upload": True, "forecast_refresh_drain": True}
+    )
+    stop = _OneRound()
+    bind = app.state.sessionmaker.kw["bind"]
+    assert fsvc.drain_until(bind, other, stop, poll_s=0.125) == 1
+    assert stop.waits == [0.125]  # the queue found empty: one poll's wait
+    assert _count(app, ForecastRefresh) == 0 and _count(app, WheelForecast) == 1
+    h = client.get(f"/api/v1/wheels/{WHEEL}/health", headers=auth("reader")).json()
+    assert _reason(h, "forecast")["data"]["km_to_alarm"] is not None
+
+
+def test_without_a_drainer_the_back_pressure_looks_at_the_queue(deferred, client, auth,
+                                                                monkeypatch):  # fmt: skip
+    """No drainer in this process: its look at the queue is at most
+    ``forecast_refresh_look_s`` old. A lag that arises after the look is seen at the next
+    look (the stated bound: the back-pressure starts at most that much later), and then the
+    upload refreshes in its own transaction."""
+    app = deferred
+    app.state.settings.forecast_refresh_drain = False
+    monkeypatch.setattr(fsvc, "drain_later", lambda bind, s: None)
+    monkeypatch.setattr(fsvc, "_looked_at", [float("-inf")])
+    _upload(client, auth, *HISTORY[0], seed=0, day=1)  # looked: empty; queued
+    assert fsvc._looked_at[0] > float("-inf") and fsvc._oldest_pending[0] is None
+    _lag_queue(app, 60.0)  # the other process's drainer falls behind
+    _upload(client, auth, *HISTORY[1], seed=1, day=2)  # the look is fresh: still deferred
+    assert _count(app, ForecastRefresh) == 1 and _count(app, WheelForecast) == 0
+    fsvc._looked_at[0] -= app.state.settings.forecast_refresh_look_s  # a look-interval later
+    _upload(client, auth, *HISTORY[2], seed=2, day=3)
+    assert fsvc.refresh_lag_s() > 60.0  # the look that started the back-pressure
+    assert _count(app, ForecastRefresh) == 0 and _count(app, WheelForecast) == 1
+    with app.state.sessionmaker() as s:  # the next upload's look: the queue is empty again
+        assert not fsvc._lagging(s, app.state.settings)
+    assert fsvc.refresh_lag_s() == 0.0
+
+
+def test_a_failed_drain_waits_before_it_tries_again(tmp_path, settings, monkeypatch, caplog):
+    """A drain that cannot reach its database is logged, and :func:`drain_until` waits
+    :data:`fsvc.DRAIN_RETRY_S` (not a poll) before the next try: no busy loop of errors."""
+    from sqlalchemy import create_engine
+
+    bad = create_engine(f"sqlite:///{tmp_path}/missing/dir/x.db")
+    stop = _OneRound()
+    before = fsvc._drain_failures[0]
+    with caplog.at_level("ERROR", logger=fsvc.log.name):
+        assert fsvc.drain_until(bad, settings, stop, poll_s=0.125) == 0
+    assert stop.waits == [fsvc.DRAIN_RETRY_S] and fsvc._drain_failures[0] == before + 1
+    assert "deferred forecast refresh failed" in caplog.text
+    bad.dispose()

@@ -67,6 +67,64 @@ def test_a_process_without_jobs_leaves_them_queued_for_the_one_that_runs_them(ap
         web.state.engine.dispose()
 
 
+def _queued(factory) -> int:
+    from sqlalchemy import func, select
+
+    from app.db.models import ForecastRefresh
+
+    with factory() as s:
+        return s.scalar(select(func.count()).select_from(ForecastRefresh))
+
+
+@pytest.mark.db
+def test_uploads_of_a_process_without_a_drainer_are_refreshed_by_run_jobs(app, settings, keys):
+    """``forecast_refresh_drain`` false: a service process's deferred uploads stay queued
+    until the job-running process drains them (its own thread beside the job runner); the
+    forecast it stores is read through the first process."""
+    from app.db.models import WheelForecast
+    from app.db.session import make_engine, make_sessionmaker
+    from app.jobs.runner import run_jobs_until
+    from app.main import create_app
+    from tests.app.helpers import form, profile_csv
+
+    app.state.runner.stop_sweeping()
+    web = create_app(settings.model_copy(update={
+        "run_jobs": False, "migrate_on_startup": False, "forecast_on_upload": "deferred",
+        "forecast_refresh_drain": False,
+    }))  # fmt: skip
+    try:
+        with TestClient(web) as c:
+            for day, (km, amp) in enumerate(((0.0, 8.0), (10_000.0, 10.0)), start=1):
+                r = c.post("/api/v1/profiles",
+                           files={"file": ("p.csv", profile_csv(20, amp, seed=day))},
+                           data=form(mileage_km=100_000.0 + km,
+                                     measured_at=f"2026-11-{day:02d}T08:00:00Z"),
+                           headers={"X-API-Key": keys["uploader"]})  # fmt: skip
+                assert r.status_code == 201, r.text
+            time.sleep(0.5)  # nothing in this process drains
+            assert _queued(web.state.sessionmaker) == 1
+            engine = make_engine(settings.effective_database_url)  # the other process's
+            factory, stop = make_sessionmaker(engine), threading.Event()
+            runner = threading.Thread(
+                target=run_jobs_until, args=(factory, settings, stop, 0.2), daemon=True
+            )
+            runner.start()
+            try:
+                wait_for(lambda: _queued(factory) == 0, "the queue drained by run-jobs", 120.0)
+            finally:
+                stop.set()
+                runner.join(60)
+                engine.dispose()
+            assert not runner.is_alive()
+            with web.state.sessionmaker() as s:  # from the latest profile
+                from sqlalchemy import select
+
+                (fc,) = s.scalars(select(WheelForecast)).all()
+                assert fc.profile_id == r.json()["id"]
+    finally:
+        web.state.engine.dispose()
+
+
 def test_run_jobs_refuses_a_bad_poll_interval_and_a_bad_setting(monkeypatch):
     from app.cli import cli
 
