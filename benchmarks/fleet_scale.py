@@ -435,6 +435,10 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+#: ``--limit-connection-max-age`` of the measured server [s] (0: none); default the
+#: setting's, ``--connection-max-age`` sets it
+CONNECTION_MAX_AGE_S = [1]
+
 #: the upload mode whose refreshes are drained by a ``wheelpoly run-jobs`` process beside
 #: the service (``WHEELPOLY_FORECAST_REFRESH_DRAIN=false`` in the service's processes)
 APART = "deferred-apart"
@@ -477,10 +481,12 @@ def start_server(
     port = free_port()
     root = Path(repo or HERE.parent).resolve()
     env = server_env(url, tmp, mode, root)
+    age = CONNECTION_MAX_AGE_S[0]  # as `wheelpoly serve` runs it (connection_max_age_s)
     proc = subprocess.Popen(
         [sys.executable, "-m", "uvicorn", "app.main:create_app", "--factory", "--host",
          "127.0.0.1", "--port", str(port), "--log-level", "warning",
-         *(["--workers", str(workers)] if workers > 1 else [])],
+         *(["--workers", str(workers)] if workers > 1 else []),
+         *(["--limit-connection-max-age", str(age)] if age else [])],
         env=env, cwd=root,
     )  # fmt: skip
     base = f"http://127.0.0.1:{port}"
@@ -922,6 +928,9 @@ def main(argv=None) -> int:
         help="the refresh modes measured (WHEELPOLY_FORECAST_ON_UPLOAD), in order; "
         f"{APART}: deferred, drained by a `wheelpoly run-jobs` process beside the service",
     )
+    ap.add_argument("--connection-max-age", type=int, default=None,
+                    help="the server's keep-alive connection age limit [s] (default: "
+                    "WHEELPOLY_CONNECTION_MAX_AGE_S's, as `serve` runs; 0: none)")  # fmt: skip
     ap.add_argument("--drain-nice", type=int, default=0,
                     help=f"nice value of the drain process of mode {APART}")  # fmt: skip
     ap.add_argument(
@@ -936,6 +945,12 @@ def main(argv=None) -> int:
     ap.add_argument("--no-reads", action="store_true",
                     help="skip the health and plan page scenarios")  # fmt: skip
     args = ap.parse_args(argv)
+    from app.core.config import Settings
+
+    age = args.connection_max_age
+    if age is None:
+        age = Settings.model_fields["connection_max_age_s"].default
+    CONNECTION_MAX_AGE_S[0] = age
     bad = set(args.upload_modes.split(",")) - {"true", "false", "deferred", APART}
     if bad:
         ap.error(f"--upload-modes: unknown {', '.join(sorted(bad))} (true, deferred, "

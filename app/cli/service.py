@@ -188,7 +188,8 @@ def serve(
         )
     if workers == 1:
         # forwarded headers are believed from settings.trusted_proxies only (app.core.clients)
-        uvicorn.run(app, host=host, port=port, log_level="info", proxy_headers=False)
+        uvicorn.run(app, host=host, port=port, log_level="info", proxy_headers=False,
+                    limit_connection_max_age=settings.connection_max_age_s or None)  # fmt: skip
         return
     # several processes: migrate once here (concurrent first migrations would race), then
     # each worker builds its app from the environment (same settings, no migration)
@@ -205,7 +206,8 @@ def serve(
     os.environ["WHEELPOLY_DATABASE_URL"] = settings.effective_database_url
     os.environ["WHEELPOLY_MIGRATE_ON_STARTUP"] = "0"
     uvicorn.run("app.main:create_app", factory=True, host=host, port=port, workers=workers,
-                log_level="info", proxy_headers=False)  # fmt: skip
+                log_level="info", proxy_headers=False,
+                limit_connection_max_age=settings.connection_max_age_s or None)  # fmt: skip
 
 
 @cli.command("run-jobs")

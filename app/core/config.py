@@ -114,6 +114,16 @@ class Settings(BaseSettings):
         "has its `X-Forwarded-For` (client address: throttling, logs), `X-Forwarded-Proto` "
         "(Secure cookie) and `X-Forwarded-Host` (same-site check) believed; default: none.",
     )
+    connection_max_age_s: int = Field(
+        1,
+        ge=0,
+        le=86400,
+        description="`wheelpoly serve`: a client's keep-alive connection is closed after the "
+        "first response once it is this old [s] (uvicorn's limit_connection_max_age, up to "
+        "10 % less), so that clients holding connections spread over the worker processes "
+        "(`--workers N`) or replicas again instead of staying where they first connected "
+        "(docs/decisions/fleet.md, 'Connections that stay on one worker'); 0 = never.",
+    )
     readiness_min_free_bytes: int = Field(
         64 * 2**20,
         ge=0,

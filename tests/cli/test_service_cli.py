@@ -5,6 +5,7 @@ files carry plotly.js (they open offline)."""
 
 from __future__ import annotations
 
+import os
 import sqlite3
 
 import pytest
@@ -145,3 +146,30 @@ def test_no_cli_figure_is_written_with_a_cdn():
 
     src = Path(app.cli.__file__).parent
     assert not [p.name for p in src.glob("*.py") if 'include_plotlyjs="cdn"' in p.read_text()]
+
+
+@pytest.mark.parametrize(("env", "workers", "expected"),
+                         [({}, "1", 1), ({"WHEELPOLY_CONNECTION_MAX_AGE_S": "0"}, "1", None),
+                          ({"WHEELPOLY_CONNECTION_MAX_AGE_S": "30"}, "2", 30)])  # fmt: skip
+def test_serve_gives_uvicorn_the_connection_age_limit(tmp_path, monkeypatch, env, workers,
+                                                      expected):  # fmt: skip
+    """``connection_max_age_s`` reaches uvicorn as ``limit_connection_max_age`` (0: none),
+    with one worker and with several (connections then spread over the workers again)."""
+    import uvicorn
+
+    seen = {}
+
+    def fake_run(app, **kw):
+        seen.update(kw)
+        if not isinstance(app, str):
+            app.state.engine.dispose()
+
+    monkeypatch.setattr(uvicorn, "run", fake_run)
+    for var in ("WHEELPOLY_DATA_DIR", "WHEELPOLY_DATABASE_URL", "WHEELPOLY_MIGRATE_ON_STARTUP"):
+        monkeypatch.setenv(var, os.environ.get(var, ""))  # restored after: serve sets them
+        monkeypatch.delenv(var)
+    r = CliRunner().invoke(cli, ["serve", "--data-dir", str(tmp_path), "--workers", workers],
+                           env=env)  # fmt: skip
+    assert r.exit_code == 0, r.output
+    assert seen["limit_connection_max_age"] == expected
+    assert seen.get("workers", 1) == int(workers)
