@@ -229,7 +229,11 @@ def run_jobs(
     For service processes started with WHEELPOLY_RUN_JOBS=false: they accept jobs and leave
     them queued; this process claims them (in its threads, or on WHEELPOLY_DASK_SCHEDULER),
     so a national fleet's job does not share the memory of the processes serving reads. Any
-    number may run: a job is claimed by one. On a stop it finishes the jobs it runs."""
+    number may run: a job is claimed by one. On a stop it finishes the jobs it runs.
+
+    It also drains the deferred forecast refresh queue (WHEELPOLY_FORECAST_ON_UPLOAD=deferred
+    with WHEELPOLY_FORECAST_REFRESH_DRAIN=false in the service processes: their uploads then
+    do not share a process with the refreshes)."""
     import signal
     import threading
 
