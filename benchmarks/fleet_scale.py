@@ -619,14 +619,16 @@ def cursors(base: str, key: str, path: str) -> list[str | None]:
             out.append(nxt)
 
 
-def upload_items(n_trainsets: int, n: int) -> list[tuple[dict, bytes]]:
+def upload_items(n_trainsets: int, n: int, first_step: int = 0) -> list[tuple[dict, bytes]]:
     """*n* new profiles of the fleet's wheels in random order: every wheel at 125 000 km since
-    re-profiling, then (if *n* asks for more) at 140 000 km, and so on."""
-    rng = random.Random(7)
+    re-profiling, then (if *n* asks for more) at 140 000 km, and so on; *first_step* k starts
+    at 125 000 + 15 000·k km (new profiles for a fleet kept by ``--keep`` and measured
+    before with steps below k)."""
+    rng = random.Random(7 + first_step)
     base = demo.fleet_model()
     names = [ts.name for ts in demo.national_fleet(n_trainsets)]
     items: list[tuple[dict, bytes]] = []
-    step = 0
+    step = first_step
     while len(items) < n:
         mileage = 125_000.0 + 15_000.0 * step
         model = dataclasses.replace(base, mileages_km=(*base.mileages_km, mileage))
@@ -765,7 +767,7 @@ def one_fleet(n: int, args) -> dict:
         keys = keys_for(url)
         modes = tuple(args.upload_modes.split(","))
         per = args.uploads + args.upload_warmup
-        items = upload_items(n, per * len(modes))
+        items = upload_items(n, per * len(modes), args.upload_step)
         parts = [items[i * per : (i + 1) * per] for i in range(len(modes))]
         for mode, part in zip(modes, parts, strict=True):
             proc, base = start_server(url, tmp, mode, args.upload_workers, args.server_repo)
@@ -931,6 +933,9 @@ def main(argv=None) -> int:
     ap.add_argument("--connection-max-age", type=int, default=None,
                     help="the server's keep-alive connection age limit [s] (default: "
                     "WHEELPOLY_CONNECTION_MAX_AGE_S's, as `serve` runs; 0: none)")  # fmt: skip
+    ap.add_argument("--upload-step", type=int, default=0,
+                    help="first mileage step of the uploads (125 000 + 15 000·k km): new "
+                    "profiles for a fleet kept by --keep and measured before")  # fmt: skip
     ap.add_argument("--drain-nice", type=int, default=0,
                     help=f"nice value of the drain process of mode {APART}")  # fmt: skip
     ap.add_argument(
