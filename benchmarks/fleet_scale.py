@@ -675,14 +675,40 @@ async def reads(base, key, health_cursors, plan_cursors, seconds) -> list:
     return [health, plan, closed]
 
 
-async def uploads(base, key, items, name) -> sl.Result:
-    async def req(http, i, rng):
-        fields, data = items[i]
-        r = await http.post("/api/v1/profiles", data=fields, files={"file": ("p.dat", data)},
-                            headers={"X-API-Key": key})  # fmt: skip
-        return r.status_code
+def encoded(base: str, key: str, fields: dict, data: bytes) -> tuple[dict[str, str], bytes]:
+    """An upload's multipart request encoded by httpx beforehand: (headers, body)."""
+    import httpx
 
-    req.httpx = True
+    req = httpx.Request("POST", base + "/api/v1/profiles", data=fields,
+                        files={"file": ("p.dat", data)}, headers={"X-API-Key": key})  # fmt: skip
+    body = req.read()
+    keep = ("x-api-key", "content-type")
+    return {k: v for k, v in req.headers.items() if k.lower() in keep}, body
+
+
+async def uploads(base, key, items, name, client: str = "raw") -> sl.Result:
+    """*items* posted by 8 closed-loop clients: ``raw``, each its own keep-alive
+    :class:`service_load.Connection` with the request encoded beforehand (the load
+    generator's CPU per upload ≈ 0.1 ms: it shares the cores with the server), or
+    ``httpx``, one shared httpx client (its pool of 8 connections; ≈ several ms of client
+    CPU per upload, as the figures before 2026-12-21 night were measured)."""
+    if client == "httpx":
+
+        async def req(http, i, rng):
+            fields, data = items[i]
+            r = await http.post("/api/v1/profiles", data=fields,
+                                files={"file": ("p.dat", data)},
+                                headers={"X-API-Key": key})  # fmt: skip
+            return r.status_code
+
+        req.httpx = True
+    else:
+        bodies = [encoded(base, key, f, d) for f, d in items]
+
+        async def req(conn, i, rng):
+            headers, body = bodies[i]
+            return await conn.post("/api/v1/profiles", headers, body)
+
     return await sl.run_load(name, base, req, clients=8, total=len(items), max_seconds=600)
 
 
@@ -797,7 +823,8 @@ def one_fleet(n: int, args) -> dict:
                     print(f"server CPU per read {row['read_cpu_ms']:.2f} ms", flush=True)
                 if warm:  # a fresh server's first uploads: connections, statement caches
                     c0 = cpu_s_all()
-                    w = asyncio.run(uploads(base, keys["uploader"], warm, f"warm-up, {mode}"))
+                    w = asyncio.run(uploads(base, keys["uploader"], warm, f"warm-up, {mode}",
+                                            args.upload_client))  # fmt: skip
                     c1 = cpu_s_all()
                     print(w.line(), f"server CPU {(c1 - c0) * 1e3 / max(w.n, 1):.1f} ms/upload "
                           "(untimed warm-up)", flush=True)  # fmt: skip
@@ -808,7 +835,8 @@ def one_fleet(n: int, args) -> dict:
                 watch = QueueWatch(url) if mode in ("deferred", APART) else None
                 d0 = cpu_s(drainer.pid) if drainer else 0.0
                 c0, p0, t0 = cpu_s_all(), postgres_cpu_s(), time.perf_counter()
-                up = asyncio.run(uploads(base, keys["uploader"], part, f"uploads, refresh {mode}"))
+                up = asyncio.run(uploads(base, keys["uploader"], part, f"uploads, refresh {mode}",
+                                         args.upload_client))  # fmt: skip
                 c1, p1 = cpu_s_all(), postgres_cpu_s()
                 d1 = cpu_s(drainer.pid) if drainer else 0.0
                 apart = (f" (of which the drain process {(d1 - d0) * 1e3 / max(up.n, 1):.1f}, "
@@ -933,6 +961,10 @@ def main(argv=None) -> int:
     ap.add_argument("--connection-max-age", type=int, default=None,
                     help="the server's keep-alive connection age limit [s] (default: "
                     "WHEELPOLY_CONNECTION_MAX_AGE_S's, as `serve` runs; 0: none)")  # fmt: skip
+    ap.add_argument("--upload-client", choices=("raw", "httpx"), default="raw",
+                    help="the 8 upload clients: raw keep-alive connections with requests "
+                    "encoded beforehand (default), or one shared httpx client (as before "
+                    "2026-12-21 night; its CPU shares the cores with the server)")  # fmt: skip
     ap.add_argument("--upload-step", type=int, default=0,
                     help="first mileage step of the uploads (125 000 + 15 000·k km): new "
                     "profiles for a fleet kept by --keep and measured before")  # fmt: skip

@@ -128,30 +128,51 @@ class Result:
 
 
 class Connection:
-    """A minimal HTTP/1.1 keep-alive client for GETs (the load generator shares the two cores
-    with the server: httpx costs several times more CPU per request than this)."""
+    """A minimal HTTP/1.1 keep-alive client (the load generator shares the two cores with
+    the server: httpx costs several times more CPU per request than this). A response with
+    ``Connection: close`` (the server's connection age limit) closes the socket; the next
+    request opens a new one, as any HTTP client does."""
 
     def __init__(self, host: str, port: int):
         self.host, self.port = host, port
         self.reader = self.writer = None
+        self.connects = 0
 
     async def get(self, path: str, headers: dict[str, str]) -> int:
+        return await self.request("GET", path, headers)
+
+    async def post(self, path: str, headers: dict[str, str], body: bytes) -> int:
+        """POST a body encoded beforehand (*headers* give its Content-Type)."""
+        return await self.request("POST", path, headers, body)
+
+    async def request(self, method: str, path: str, headers: dict[str, str],
+                      body: bytes = b"") -> int:  # fmt: skip
         if self.writer is None:
             self.reader, self.writer = await asyncio.open_connection(self.host, self.port)
+            self.connects += 1
         head = "".join(f"{k}: {v}\r\n" for k, v in headers.items())
-        self.writer.write(f"GET {path} HTTP/1.1\r\nHost: {self.host}\r\n{head}\r\n".encode())
+        if body or method != "GET":
+            head += f"Content-Length: {len(body)}\r\n"
+        self.writer.write(
+            f"{method} {path} HTTP/1.1\r\nHost: {self.host}\r\n{head}\r\n".encode() + body
+        )
         raw = await self.reader.readuntil(b"\r\n\r\n")
         lines = raw.decode("latin-1").split("\r\n")
         status = int(lines[0].split()[1])
-        length = 0
+        length, close = 0, False
         for line in lines[1:]:
             name, _, value = line.partition(":")
-            if name.lower() == "content-length":
+            name = name.lower()
+            if name == "content-length":
                 length = int(value)
-            elif name.lower() == "transfer-encoding" and "chunked" in value.lower():
+            elif name == "connection" and "close" in value.lower():
+                close = True
+            elif name == "transfer-encoding" and "chunked" in value.lower():
                 raise RuntimeError("chunked responses are not supported by this client")
         if length:
             await self.reader.readexactly(length)
+        if close:
+            await self.close()
         return status
 
     async def close(self):
