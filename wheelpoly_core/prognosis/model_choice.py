@@ -320,7 +320,10 @@ def skill_records(
         return SkillRecords.empty()
     lv = _levels(a)
     bmax = lv.max(axis=1)
-    hs, es = [], []
+    fitted = [s for s in SHAPES if s != "physics"]
+    # per origin t: its physics rates, the orders below the background, its fitted shapes
+    # (those with t ≥ their fewest points); then every origin's predictions at once
+    origins, rates, rests, fits = [], [], [], []
     for t in range(max(2, k - int(max_origins)), k):
         own = None
         if t >= cb.MIN_PROFILES:
@@ -328,20 +331,63 @@ def skill_records(
                 own = cb.fit_wheel(d[:t], a[:t], g, order_error=order_error)
             except (WheelpolyError, ValueError, FloatingPointError):
                 own = None
-        deltas = shape_deltas(d[:t], a[:t], cb.calibrate(own, prior).order_rates(g)[0])
-        u = d[t:] - d[t - 1]
-        row = np.full((u.size, len(SHAPES)), np.nan)
-        cols = [i for i, s in enumerate(SHAPES) if s in deltas and t >= min_points(s)]
-        if cols:  # every shape's predicted band maximum in one pass (row by row the same)
-            v = deltas.stacked(u, [SHAPES[i] for i in cols])  # (S, P, J)
-            row[:, cols] = (bmax[t:] - (lv[t - 1] + v).max(axis=2)).T
-        hs.append(u)
-        es.append(row)
+        sig = signal_orders(a[:t])
+        # (lv[:t]: the prefix's own levels, _levels being elementwise)
+        f = fit_order_shapes(d[:t], lv[:t], fitted) if sig.any() else {}
+        origins.append(t)
+        rates.append(cb.calibrate(own, prior).order_rates(g)[0])
+        rests.append(~sig)
+        fits.append({s: f.params[s] for s in f if t >= min_points(s)})
+    e = _origin_errors(d, lv, bmax, origins, rates, rests, fits)
+    h = np.concatenate([d[t:] - d[t - 1] for t in origins])
     # at the precision they are stored with (0.1 km, 10⁻⁴ dB): records computed now and
     # records read back from a stored forecast give the same weights and band
-    h = np.round(np.concatenate(hs)[-MAX_RECORDS:], 1)
-    e = np.round(np.vstack(es)[-MAX_RECORDS:], 4)
+    h = np.round(h[-MAX_RECORDS:], 1)
+    e = np.round(e[-MAX_RECORDS:], 4)
     return SkillRecords(h, e)
+
+
+def _origin_errors(d, lv, bmax, origins, rates, rests, fits) -> np.ndarray:
+    """(P, S) errors e = L_k − max_j (L_{t−1, j} + Δ_s,j(d_k − d_{t−1})) of every later
+    profile k of every origin t (in that order; NaN: shape s not fitted at t), the shapes'
+    Δ as ``ShapeDeltas.stacked`` of each origin's ``shape_deltas`` gives them — the law
+    (``ShapeFits.params``) of each origin's parameters, clipped to ±400 dB, the orders
+    below the background (*rests*) at the origin's physics rates (*rates*) — but each
+    shape evaluated once for the rows of every origin, each row with its origin's
+    parameters: elementwise the same operations on the same numbers, one pass per shape
+    instead of one per shape and origin (the records were most of a fleet job's CPU)."""
+    k = d.size
+    at = np.concatenate([np.full(k - t, i) for i, t in enumerate(origins)])  # row → origin
+    later = np.concatenate([np.arange(t, k) for t in origins])  # row → profile k
+    t_row = np.asarray(origins)[at]
+    u = d[later] - d[t_row - 1]
+    uu = u[:, None] / 1e3  # (_column_mm's quotients)
+    phys = uu * np.asarray(rates)[at]  # (np.multiply.outer(u/10³, m g)'s products)
+    rest = np.asarray(rests)[at]
+    lv0 = lv[t_row - 1]
+    out = np.full((u.size, len(SHAPES)), np.nan)
+    out[:, 0] = bmax[later] - (lv0 + phys).max(axis=1)
+    for c, s in enumerate(SHAPES[1:], start=1):
+        where = [i for i, f in enumerate(fits) if s in f]
+        if not where:
+            continue
+        rows = np.flatnonzero(np.isin(at, where)) if len(where) < len(fits) else slice(None)
+        law = fits[where[0]][s][0]
+        per_origin = [fits[i][s][1] for i in where]  # each origin's parameters
+        params = [_per_row(ps, at[rows], where) for ps in zip(*per_origin, strict=True)]
+        v = _clip_delta(law(uu[rows], *params))
+        v = np.where(rest[rows], phys[rows], v)
+        out[rows, c] = bmax[later[rows]] - (lv0[rows] + v).max(axis=1)
+    return out
+
+
+def _per_row(values, at, where) -> np.ndarray:
+    """The parameter of each row's origin: *values* one per origin of *where* (arrays (J,)
+    → (P, J), floats → (P, 1))."""
+    pos = np.searchsorted(where, at)
+    if np.ndim(values[0]) == 0:
+        return np.asarray(values, dtype=float)[pos][:, None]
+    return np.asarray(values)[pos]
 
 
 @dataclass(frozen=True)

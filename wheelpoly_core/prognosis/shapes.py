@@ -206,44 +206,62 @@ def fit_order_shapes(distance_km, level_db, shapes=FITTED_SHAPES):
         if k < _MIN_POINTS[name] or flat:
             continue
         if name == "rate":
-            out.add(name, lambda uu, r=rate: uu * r)
+            out.add(name, _law_rate, rate)
         elif name == "quadratic":
             c2, c1, _ = _polyfit2(x - xk, y) if k > 3 else _exact_quadratic(x - xk, y)
             vertex = np.where(c2 < 0, -c1 / np.where(c2 < 0, 2 * c2, 1.0), np.inf)
             vertex = np.where(vertex > 0, vertex, np.inf)
-
-            def quad(uu, c1=c1, c2=c2, vertex=vertex):
-                uu = np.minimum(uu, vertex)
-                return c1 * uu + c2 * uu**2
-
-            out.add(name, quad)
+            out.add(name, _law_quadratic, c1, c2, vertex)
         elif name == "rm_law":
             ok = np.all(y > _MIN_RM_LEVEL_DB, axis=0)
             ln_a, ln_b = lines["rm_law"]
-            cap = math.log(_MAX_DELTA_DB)
-            now = np.exp(np.minimum(ln_a + ln_b * xk, cap))
-
-            def rm(uu, ok=ok, ln_a=ln_a, ln_b=ln_b, now=now, rate=rate, cap=cap):
-                law = np.exp(np.minimum(ln_a + ln_b * (xk + uu), cap)) - now
-                return np.where(ok, law, rate * uu)
-
-            out.add(name, rm)
+            now = np.exp(np.minimum(ln_a + ln_b * xk, _LN_MAX_DELTA))
+            out.add(name, _law_rm, ok, ln_a, ln_b, now, rate, xk)
         elif name == "linear_um":
             a0, v = lines["linear_um"]
             now = np.maximum(a0 + v * xk, _MIN_AMPLITUDE_UM)
-
-            def lin(uu, a0=a0, v=v, now=now):
-                a = np.maximum(a0 + v * (xk + uu), _MIN_AMPLITUDE_UM)
-                return 20.0 * np.log10(a / now)
-
-            out.add(name, lin)
+            out.add(name, _law_linear_um, a0, v, now, xk)
         elif name == "recent":
             last2 = _last_two_groups(x)
             if last2 is None:
                 continue
             r_last = _line(x[last2], y[last2])[1]
-            out.add(name, lambda uu, r=r_last: uu * r)
+            out.add(name, _law_rate, r_last)
     return out
+
+
+_LN_MAX_DELTA = math.log(_MAX_DELTA_DB)
+
+
+# The laws of :func:`fit_order_shapes` (module docstring), Δ before the clip to ±400 dB, of
+# uu = u/10³ [Mm] as a column (P, 1) and the fitted parameters: arrays (J,) and the last
+# fitted distance x_K [Mm] as a float — or, all of them, arrays (P, J) and (P, 1) of each
+# row's own (:meth:`ShapeFits.params`: the held-out origins of ``model_choice.skill_records``
+# evaluated in one pass). Elementwise, so the same numbers either way.
+
+
+def _law_rate(uu, r):
+    """r·u (``rate``, ``recent``)."""
+    return uu * r
+
+
+def _law_quadratic(uu, c1, c2, vertex):
+    """c₁u + c₂u², u held at the vertex."""
+    uu = np.minimum(uu, vertex)
+    return c1 * uu + c2 * uu**2
+
+
+def _law_rm(uu, ok, ln_a, ln_b, now, rate, xk):
+    """α β^{x_K}(β^u − 1) = exp(ln α + (x_K + u) ln β) − now (exponent capped at ln 400),
+    ``rate``·u where not ``ok`` (a level ≤ 1 dB)."""
+    law = np.exp(np.minimum(ln_a + ln_b * (xk + uu), _LN_MAX_DELTA)) - now
+    return np.where(ok, law, rate * uu)
+
+
+def _law_linear_um(uu, a0, v, now, xk):
+    """20 log₁₀(A(x_K + u)/A(x_K)), A = a₀ + v·x floored at 10⁻³ µm."""
+    a = np.maximum(a0 + v * (xk + uu), _MIN_AMPLITUDE_UM)
+    return 20.0 * np.log10(a / now)
 
 
 def _column_mm(u_km) -> np.ndarray:
@@ -265,10 +283,13 @@ class ShapeFits(dict):
     def __init__(self):
         super().__init__()
         self.laws: dict[str, Any] = {}
+        #: shape → (law, its parameters): ``laws[s](uu)`` is ``law(uu, *parameters)``
+        self.params: dict[str, tuple] = {}
 
-    def add(self, name: str, law) -> None:
-        self.laws[name] = law
-        self[name] = lambda u, law=law: _clip_delta(law(_column_mm(u)))
+    def add(self, name: str, law, *params) -> None:
+        self.params[name] = (law, params)
+        self.laws[name] = fn = lambda uu, law=law, params=params: law(uu, *params)
+        self[name] = lambda u, fn=fn: _clip_delta(fn(_column_mm(u)))
 
     def at(self, u_km, names) -> list[np.ndarray]:
         """[Δ_s(u) for s in names], each a fresh array."""

@@ -1,0 +1,154 @@
+"""The held-out records' CPU cut (issue 17, helper core17) changes no number:
+``model_choice.skill_records`` evaluates every origin's shapes in one pass per shape
+(``_origin_errors``: each row with its origin's fitted parameters, ``ShapeFits.params``)
+instead of one ``shape_deltas(...).stacked`` per origin, and fits the shapes on the
+prefix's rows of the wheel's levels instead of the levels of the prefix's amplitudes. The
+records equal, float for float, the formulation before, kept here verbatim, on the seeded
+synthetic fleet's histories and on the corner cases (orders in the background at some
+origins only, one order, 3–5 profiles, repeat measurements, one distance, clipped
+extrapolations), with and without a fleet prior and the per-order model error."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from wheelpoly_core.prognosis import calibration as cb
+from wheelpoly_core.prognosis import model_choice as mc
+from wheelpoly_core.prognosis import shapes as shp
+from wheelpoly_core.prognosis import synthetic as syn
+
+
+def _before_skill_records(
+    mileage_km, amplitude_um, growth_db_per_1000km, *, prior=None,
+    max_origins: int = mc.MAX_ORIGINS, order_error: bool = False,
+):  # fmt: skip
+    """model_choice.skill_records before (one shape_deltas and one stacked per origin)."""
+    from wheelpoly_core.errors import WheelpolyError
+
+    d = np.asarray(mileage_km, dtype=float)
+    a = np.asarray(amplitude_um, dtype=float)
+    g = np.asarray(growth_db_per_1000km, dtype=float)
+    k = d.size
+    if k < 3:
+        return mc.SkillRecords.empty()
+    lv = mc._levels(a)
+    bmax = lv.max(axis=1)
+    hs, es = [], []
+    for t in range(max(2, k - int(max_origins)), k):
+        own = None
+        if t >= cb.MIN_PROFILES:
+            try:
+                own = cb.fit_wheel(d[:t], a[:t], g, order_error=order_error)
+            except (WheelpolyError, ValueError, FloatingPointError):
+                own = None
+        deltas = mc.shape_deltas(d[:t], a[:t], cb.calibrate(own, prior).order_rates(g)[0])
+        u = d[t:] - d[t - 1]
+        row = np.full((u.size, len(mc.SHAPES)), np.nan)
+        cols = [i for i, s in enumerate(mc.SHAPES) if s in deltas and t >= mc.min_points(s)]
+        if cols:  # every shape's predicted band maximum in one pass (row by row the same)
+            v = deltas.stacked(u, [mc.SHAPES[i] for i in cols])  # (S, P, J)
+            row[:, cols] = (bmax[t:] - (lv[t - 1] + v).max(axis=2)).T
+        hs.append(u)
+        es.append(row)
+    h = np.round(np.concatenate(hs)[-mc.MAX_RECORDS :], 1)
+    e = np.round(np.vstack(es)[-mc.MAX_RECORDS :], 4)
+    return mc.SkillRecords(h, e)
+
+
+@pytest.fixture(scope="module")
+def histories():
+    # two wheels of every family (seeded), their profiles analysed as uploads are
+    return [syn.history_of(w) for w in syn.synthetic_wheels(2, seed=2031)]
+
+
+def _band(histories):
+    from wheelpoly_core.prognosis.history import band_amplitudes
+
+    return [(np.asarray(h.mileage_km, float), band_amplitudes(h, (10, 30))) for h in histories]
+
+
+def _corner_cases():
+    """(distance_km, amplitude_um) of histories the synthetic fleet may not have."""
+    rng = np.random.default_rng(1717)
+    out = []
+    a8 = np.abs(rng.normal(2.0, 0.3, (8, 6))) * np.linspace(1, 30, 8)[:, None]
+    d8 = np.array([1e3, 9e3, 21e3, 30e3, 30_050.0, 44e3, 51e3, 70e3])  # a repeat
+    late = a8.copy()
+    late[:5, [1, 3]] = 0.05  # in the background until the later profiles: the early
+    late[5:, [1, 3]] = 80.0  # origins set their physics columns, the later ones do not
+    quiet = np.full((8, 6), 0.2)  # no order above the background: physics only
+    out += [(d8, a8), (d8, late), (d8, a8[:, :1]), (d8, late[:, 1:2]), (d8, quiet)]
+    out.append((np.array([0.0, 20e3, 40e3, 40_020.0, 40_099.0]), a8[:5]))  # last group of 3
+    out.append((np.array([5e3, 5_040.0, 5_080.0, 5_090.0]), a8[:4]))  # one group: no recent
+    out.append((np.array([3e3, 3e3, 3e3, 3e3]), a8[:4]))  # one distance: not increasing
+    for k in (3, 4, 5):  # the exact quadratic and polyfit's at different origins
+        out.append((np.linspace(0.0, 60e3, k), a8[:k]))
+    # a fast decay and a fast growth: the laws clip and linear_um floors
+    out.append((np.array([0.0, 1e4, 2e4, 3e4, 4e4, 5e4]), np.array([[30.0, 0.2], [10.0, 2.0],
+                [3.0, 20.0], [1.0, 200.0], [0.3, 2000.0], [0.1, 2e4]])))  # fmt: skip
+    return out
+
+
+def _same(new, old):
+    assert new.error_db.shape == old.error_db.shape
+    assert np.array_equal(new.horizon_km, old.horizon_km)
+    assert np.array_equal(new.error_db, old.error_db, equal_nan=True)
+    assert np.array_equal(np.signbit(new.error_db), np.signbit(old.error_db))
+
+
+def test_held_out_records_equal_the_formulation_before(histories):
+    g = np.linspace(0.02, 0.2, 21)
+    prior = cb.fleet_prior(
+        [cb.fit_wheel(d, a, g) for d, a in _band(histories) if d.size >= cb.MIN_PROFILES]
+    )
+    n = shapes_nan = 0
+    for d, a in _band(histories) + _corner_cases():
+        gj = g[: a.shape[1]]
+        for kw in ({}, {"prior": prior}, {"max_origins": 2}, {"max_origins": 40},
+                   {"prior": prior, "order_error": True}):  # fmt: skip
+            for k in range(3, d.size + 1):  # every length of the history
+                cb._FIT_CACHE.clear()
+                new = mc.skill_records(d[:k], a[:k], gj, **kw)
+                cb._FIT_CACHE.clear()
+                _same(new, _before_skill_records(d[:k], a[:k], gj, **kw))
+                n += new.n
+                shapes_nan += int(np.isnan(new.error_db[:, 1:]).any())
+    assert n > 2000
+    assert shapes_nan > 50  # shapes missing at some origins (the quadratic, recent, quiet)
+
+
+def test_the_fleet_tasks_records_equal_the_formulation_before():
+    """The records of a fleet job's wheels: the demo trainset's histories (K = 7, J = 21)."""
+    from wheelpoly_core.prognosis.synthetic import synthetic_wheels
+
+    rng = np.random.default_rng(64)
+    checked = 0
+    for w in synthetic_wheels(3, seed=17):
+        h = syn.history_of(w)
+        from wheelpoly_core.prognosis.history import band_amplitudes
+
+        a = band_amplitudes(h, (10, 30))
+        g = rng.normal(0.1, 0.05, a.shape[1])
+        cb._FIT_CACHE.clear()
+        new = mc.skill_records(h.mileage_km, a, g)
+        cb._FIT_CACHE.clear()
+        _same(new, _before_skill_records(h.mileage_km, a, g))
+        checked += new.n
+    assert checked > 100
+
+
+def test_shape_fits_params_are_the_laws():
+    """``ShapeFits.params``: law(uu, *parameters) is ``laws[s](uu)``; with each parameter
+    repeated per row ((P, J) arrays, (P, 1) floats) the same numbers."""
+    d, a = _corner_cases()[0]
+    fits = shp.fit_order_shapes(d, mc._levels(a))
+    assert set(fits.params) == set(shp.FITTED_SHAPES) == set(fits)
+    uu = np.array([0.0, 0.001, 0.85, 12.3456, 1e3, 1e6])[:, None]
+    for s, (law, params) in fits.params.items():
+        want = fits.laws[s](uu)
+        assert np.array_equal(law(uu, *params), want)
+        rows = [np.broadcast_to(p, (uu.shape[0], np.size(p))) if np.ndim(p)
+                else np.full((uu.shape[0], 1), p) for p in params]  # fmt: skip
+        assert np.array_equal(law(uu, *rows), want)
+        assert np.array_equal(shp._clip_delta(law(uu, *params)), fits[s](uu[:, 0] * 1e3))
