@@ -385,10 +385,45 @@ def _variance_components(e2, q, w) -> tuple[float, float]:
 
 def _nnls_components(x, y) -> tuple[float, float]:
     """:func:`_variance_components` of its weighted design *x* and right-hand side *y*."""
+    coef = _nnls(x, y)
+    return max(float(coef[0]), 1e-4), max(float(coef[1]), 1e-4)
+
+
+def _nnls(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """``scipy.optimize.nnls(x, y)[0]`` (Lawson–Hanson), the same solver called on the same
+    arrays without the wrapper's argument handling when *x* is a C-ordered, finite float
+    (n, 2) design and *y* a finite float (n,) vector (anything else goes through ``nnls``,
+    which raises its ValueError for a non-finite value): each held-out origin's fit solves
+    four of them (the wrapper was half of each)."""
+    solver = _nnls_solver()
+    if (
+        solver is not None
+        and x.dtype == np.float64
+        and y.dtype == np.float64
+        and x.ndim == 2
+        and x.flags.c_contiguous
+        and y.ndim == 1
+        and x.shape[0] == y.shape[0]
+        and np.isfinite(x).all()
+        and np.isfinite(y).all()
+    ):
+        coef, _, info = solver(x, y, 3 * x.shape[1])  # nnls's default maxiter
+        if info != 3:  # (3: nnls's "Maximum number of iterations reached.")
+            return coef
     from scipy.optimize import nnls
 
-    coef, _ = nnls(x, y)
-    return max(float(coef[0]), 1e-4), max(float(coef[1]), 1e-4)
+    return nnls(x, y)[0]
+
+
+@functools.cache
+def _nnls_solver():
+    """The compiled solver ``scipy.optimize.nnls`` calls (imported on first use, as scipy's
+    optimize was), or None (another scipy: ``nnls`` itself)."""
+    try:
+        from scipy.optimize._slsqplib import nnls
+    except ImportError:  # pragma: no cover - another scipy
+        return None
+    return nnls
 
 
 @dataclass(frozen=True)

@@ -152,3 +152,43 @@ def test_shape_fits_params_are_the_laws():
                 else np.full((uu.shape[0], 1), p) for p in params]  # fmt: skip
         assert np.array_equal(law(uu, *rows), want)
         assert np.array_equal(shp._clip_delta(law(uu, *params)), fits[s](uu[:, 0] * 1e3))
+
+
+def _designs():
+    """Weighted NNLS designs as ``_fit_wheel``'s FGLS builds them: [1, q]·w, e²·w."""
+    rng = np.random.default_rng(7)
+    for n in (2, 3, 12, 63, 147, 400):
+        q = (8.686 / rng.lognormal(0.0, 1.2, n)) ** 2
+        e2 = rng.gamma(0.7, 1.0, n) * (0.3 + 0.02 * q)
+        for var_r, var_a in ((0.0, 1.0), (0.2, 0.05), (1e-4, 3.0)):
+            w = 1.0 / (var_r + var_a * q)
+            yield np.column_stack([np.ones(n), q]) * w[:, None], e2 * w
+    yield np.array([[1.0, 2.0], [1.0, 4.0]]), np.array([-1.0, -2.0])  # both at the bound
+    yield np.array([[1.0, 0.0], [1.0, 0.0]]), np.array([1.0, 3.0])  # a zero column
+
+
+def test_nnls_is_scipys():
+    from scipy.optimize import nnls
+
+    for x, y in _designs():
+        assert np.array_equal(cb._nnls(x, y), nnls(x, y)[0])
+    x, y = next(_designs())
+    assert np.array_equal(cb._nnls(np.asfortranarray(x), y), nnls(x, y)[0])  # via nnls
+    big = np.array([[1e308, 1.0], [1e308, 2.0]])  # large, finite: directly, the same
+    assert np.array_equal(cb._nnls(big, np.array([1.0, 2.0])), nnls(big, [1.0, 2.0])[0])
+    for bad in (np.nan, np.inf):  # nnls's own error
+        with pytest.raises(ValueError):
+            cb._nnls(x, np.where(np.arange(y.size) == 1, bad, y))
+
+
+def test_wheel_fits_equal_those_of_scipys_nnls(histories, monkeypatch):
+    """Every field of the fits of the histories' prefixes, the solver called directly and
+    through ``scipy.optimize.nnls`` (the formulation before)."""
+    g = np.linspace(0.02, 0.2, 21)
+    cases = [(d[:k], a[:k]) for d, a in _band(histories) for k in range(3, d.size + 1)]
+    new = [cb._fit_wheel(d, a, g[: a.shape[1]], 3, 1.0, 3.0) for d, a in cases]
+    monkeypatch.setattr(cb, "_nnls_solver", lambda: None)
+    old = [cb._fit_wheel(d, a, g[: a.shape[1]], 3, 1.0, 3.0) for d, a in cases]
+    assert len(new) > 50
+    assert new == old
+    assert len({f.noise_db for f in new}) > 20  # the NNLS decided them
