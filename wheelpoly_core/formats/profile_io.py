@@ -244,9 +244,13 @@ def _read_dat(text: str) -> RoughnessProfile:
 
 def _fast_rows(body: str):
     """(positions, values) when every row is exactly 'number<TAB>number[<TAB>]' with
-    decimal commas and no blank line; else None (the slow pass names the problem)."""
+    decimal commas and no blank line; else None (the slow pass names the problem). The
+    device's plain rows are read by :func:`_dat_rows_numpy`, the others by pandas."""
     if not body:
         return None
+    fast = _dat_rows_numpy(body) if len(body) <= _NUMPY_BLOCK_CHARS else None
+    if fast is not None:
+        return fast
     cols = _read_numeric(body, sep="\t", names=["p", "v", "x"], decimal=",")
     if cols is None:
         return None
@@ -254,6 +258,94 @@ def _fast_rows(body: str):
     if np.isnan(p).any() or np.isnan(v).any() or not np.isnan(x).all():
         return None
     return p, v
+
+
+#: Most bytes of a cell that :func:`_dat_rows_numpy` reads: at most 15 digits, so that
+#: the cell's integer m < 10¹⁵ is exact in float64.
+_NUMPY_CELL_BYTES = 15
+#: Longest block [characters] that :func:`_dat_rows_numpy` reads (≈ 20 000 device rows):
+#: its arrays peak at ≈ 18× the block against pandas' ≈ 6×, so longer blocks (where
+#: pandas' fixed cost is small anyway) keep pandas' memory bound.
+_NUMPY_BLOCK_CHARS = 1 << 18
+_POW10_INT = 10 ** np.arange(_NUMPY_CELL_BYTES + 1, dtype=np.int64)
+_POW10 = np.array([10.0**k for k in range(_NUMPY_CELL_BYTES + 1)])  # exact: k ≤ 22
+_DAT_BYTES = b"0123456789-,\t\r\n"
+
+
+def _dat_rows_numpy(body: str):
+    """(positions, values) of a measurement block whose every row is exactly
+    ``[-]D+[,D+]<TAB>[-]D+[,D+]`` then LF, CRLF, TAB LF or TAB CRLF (ASCII, at most
+    15 bytes a cell; the last row without its end), else None: then pandas' reader of
+    :func:`_read_numeric` decides, as before (its fixed cost, ≈ 0.7 ms a call, is most of a
+    2 800-row profile's read).
+
+    Vectorised over the bytes: a cell with the digits d₁…d_n, k of them after the comma,
+    is ±m / 10^k with the integer m = Σ dᵢ·10^(n−i) < 10¹⁵ and 10^k both exact in float64,
+    so the one division is correctly rounded: the double nearest to the decimal, which is
+    what pandas' converter (at most 17 digits, then one division by an exact power of ten)
+    and ``float()`` give, bit for bit (``-0`` is −0.0)."""
+    try:
+        raw = body.encode("ascii")
+    except UnicodeEncodeError:
+        return None
+    if not raw or raw.translate(None, _DAT_BYTES):
+        return None
+    a = np.frombuffer(raw, np.uint8)
+    n = a.size
+    gap = a <= 13  # TAB 9, LF 10, CR 13; the other bytes left are ≥ 44
+    if gap[0] or a[-1] < 48:  # the block ends with a digit
+        return None
+    edge = np.flatnonzero(gap[1:] != gap[:-1]) + 1  # alternately: a gap starts, a cell starts
+    ends = np.empty(edge.size // 2 + 1, np.intp)  # one past each cell's last byte
+    ends[:-1], ends[-1] = edge[0::2], n
+    starts = np.empty_like(ends)
+    starts[0], starts[1:] = 0, edge[1::2]
+    cells = ends.size
+    if cells % 2:
+        return None
+    # the gap inside a row: one TAB; after a row: LF, CR LF, TAB LF or TAB CR LF
+    inner, outer, after = ends[0:-1:2], ends[1:-1:2], starts[2::2]
+    if (starts[1::2] - inner != 1).any() or (a[inner] != 9).any():
+        return None
+    size, first, mid = after - outer, a[outer], a[np.minimum(outer + 1, n - 1)]
+    tab, cr = first == 9, first == 13
+    row_end = (size == 1) | ((size == 2) & (tab | cr)) | ((size == 3) & tab & (mid == 13))
+    if not (row_end & (a[after - 1] == 10)).all():
+        return None
+    length = ends - starts
+    if length.max() > _NUMPY_CELL_BYTES:
+        return None
+    # a cell: '-' only first and before a digit; at most one ',', between two digits
+    digits = length.copy()
+    minus = np.flatnonzero(a == 45)
+    of_minus = np.searchsorted(starts, minus, side="right") - 1
+    if minus.size:
+        if (starts[of_minus] != minus).any() or (a[minus + 1] < 48).any():
+            return None
+        digits[of_minus] -= 1
+    commas = np.flatnonzero(a == 44)
+    of_comma = np.searchsorted(starts, commas, side="right") - 1
+    decimals = np.zeros(cells, np.intp)
+    behind = np.full(cells, _NUMPY_CELL_BYTES + 1, np.intp)  # digits after the comma
+    if commas.size:
+        if (
+            (np.diff(of_comma) <= 0).any()
+            or (commas == starts[of_comma]).any()
+            or (commas + 1 >= ends[of_comma]).any()
+            or (a[commas - 1] < 48).any()
+            or (a[commas + 1] < 48).any()
+        ):
+            return None
+        decimals[of_comma] = behind[of_comma] = ends[of_comma] - commas - 1
+        digits[of_comma] -= 1
+    # m = Σ_r (the r-th digit from the cell's end)·10^r, the comma skipped
+    m = np.zeros(cells, np.int64)
+    for r in range(int(digits.max())):
+        d = a[np.maximum(ends - 1 - r - (r >= behind), 0)] - np.uint8(48)
+        m += np.where(r < digits, d, np.uint8(0)) * _POW10_INT[r]
+    val = m / _POW10[decimals]
+    val[of_minus] = -val[of_minus]
+    return np.ascontiguousarray(val[0::2]), np.ascontiguousarray(val[1::2])
 
 
 def _read_numeric(text: str, *, sep: str, names: list[str], decimal: str, skiprows: int = 0):
