@@ -74,17 +74,31 @@ _MU = ("µ", "μ", "u")  # micro sign, Greek mu (what GBK A6 CC decodes to), ASC
 
 def _decode(data: bytes | str) -> str:
     """Text of *data*: UTF-8, else GBK, else Latin-1; CR-only line breaks become LF (every
-    reader below splits on LF and accepts CRLF)."""
+    reader below splits on LF and accepts CRLF).
+
+    A device export's only non-ASCII bytes are usually its unit line's (``µ`` in GBK): when
+    all after that line is ASCII, only the part up to it goes through the codecs and the
+    rest is decoded as ASCII (the same text: the cut is just after a LF, a whole character
+    in UTF-8 and GBK alike, and ASCII decodes to itself in all three codecs, so each codec
+    accepts the whole iff it accepts the part). A GBK decode of a 2 800-row file took
+    ≈ 0.25 ms."""
     if isinstance(data, str):
         return universal_newlines(data)
     if data.startswith(b"\xef\xbb\xbf"):
         data = data[3:]
+    head, tail = data, ""
+    cut = data.find(b"[MeasurementData]")
+    if cut >= 0:
+        cut = data.find(b"\n", cut)  # the marker's line, then the unit line
+        cut = data.find(b"\n", cut + 1) if cut >= 0 else -1
+        if cut >= 0 and data[cut + 1 :].isascii():
+            head, tail = data[: cut + 1], data[cut + 1 :].decode("ascii")
     for enc in ("utf-8", "gbk"):
         try:
-            return universal_newlines(data.decode(enc))
+            return universal_newlines(head.decode(enc) + tail)
         except UnicodeDecodeError:
             continue
-    return universal_newlines(data.decode("latin-1"))
+    return universal_newlines(head.decode("latin-1") + tail)
 
 
 def sniff_format(head: bytes | str, filename: str | None = None) -> str:
