@@ -65,3 +65,20 @@ def test_random_byte_changes_decode_as_the_whole_file():
         i = rng.randrange(len(b)) if rng.random() < 0.5 else rng.randrange(K - 10, K + 40)
         b[i] = rng.randrange(256)
         assert pio._decode(bytes(b)) == _whole(bytes(b))
+
+
+def test_line_break_counts_are_the_byte_counts():
+    from wheelpoly_core.formats.csv_convention import count_line_breaks
+
+    rng = random.Random(12)
+    cases = [b"", b"\r", b"\n", b"\r\n", b"a\rb\nc\r\n", b"\r\r\n\n\r", D]
+    cases.append(D.replace(b"\r\n", b"\r"))
+    cases += [bytes(rng.choice(b"\r\nab") for _ in range(rng.randint(0, 60))) for _ in range(300)]
+    for data in cases:
+        lf, cr, crlf = data.count(b"\n"), data.count(b"\r"), data.count(b"\r\n")
+        assert count_line_breaks(data) == lf + cr - crlf
+        old = data if cr == crlf else data.replace(b"\r\n", b"\n").replace(b"\r", b"\n")
+        assert universal_newlines(data) == old
+        text = data.decode("latin-1")
+        assert universal_newlines(text) == old.decode("latin-1")
+        assert pio._decode(data) == _whole(data)

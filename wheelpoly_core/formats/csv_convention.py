@@ -27,18 +27,34 @@ __all__ = [
 CSV_DELIMITERS = (",", ";", "\t")
 
 
+def _break_counts(data: bytes) -> tuple[int, int, int]:
+    """(LF, CR, CR LF) counts of the bytes *data*, by numpy compares (``bytes.count`` took
+    ≈ 35 µs each on a 35 kB profile, ≈ 3× these three)."""
+    a = np.frombuffer(data, np.uint8)
+    cr = np.flatnonzero(a == 13)
+    crlf = np.count_nonzero(a[cr[cr < a.size - 1] + 1] == 10) if cr.size else 0
+    return int(np.count_nonzero(a == 10)), int(cr.size), int(crlf)
+
+
 def count_line_breaks(data: bytes) -> int:
     """Line breaks of *data* in any convention (LF, CRLF, or CR alone as in classic Mac OS
-    exports): what bounds the number of rows before anything is decoded."""
-    return data.count(b"\n") + data.count(b"\r") - data.count(b"\r\n")
+    exports): what bounds the number of rows before anything is decoded; LF + CR − CR LF."""
+    lf, cr, crlf = _break_counts(data)
+    return lf + cr - crlf
 
 
 def universal_newlines(data):
     """*data* (bytes or str) with every CR-only line break made a LF; unchanged (no copy)
     when it has none (LF and CRLF files, the usual case: the readers handle CRLF)."""
-    cr, crlf = ("\r", "\r\n") if isinstance(data, str) else (b"\r", b"\r\n")
-    if cr not in data or data.count(cr) == data.count(crlf):
-        return data
+    if isinstance(data, str):
+        cr, crlf = "\r", "\r\n"
+        if cr not in data or data.count(cr) == data.count(crlf):
+            return data
+    else:
+        cr, crlf = b"\r", b"\r\n"
+        _, n_cr, n_crlf = _break_counts(data)
+        if n_cr == n_crlf:
+            return data
     return data.replace(crlf, crlf[1:]).replace(cr, crlf[1:])
 
 

@@ -86,6 +86,10 @@ def _decode(data: bytes | str) -> str:
         return universal_newlines(data)
     if data.startswith(b"\xef\xbb\xbf"):
         data = data[3:]
+    # CR and LF bytes are whole characters in all three codecs (no other byte sequence
+    # decodes to them, a lead byte before them is invalid either way): the line breaks are
+    # made LF before decoding, where they are counted cheaper
+    data = universal_newlines(data)
     head, tail = data, ""
     cut = data.find(b"[MeasurementData]")
     if cut >= 0:
@@ -95,10 +99,10 @@ def _decode(data: bytes | str) -> str:
             head, tail = data[: cut + 1], data[cut + 1 :].decode("ascii")
     for enc in ("utf-8", "gbk"):
         try:
-            return universal_newlines(head.decode(enc) + tail)
+            return head.decode(enc) + tail
         except UnicodeDecodeError:
             continue
-    return universal_newlines(head.decode("latin-1") + tail)
+    return head.decode("latin-1") + tail
 
 
 def sniff_format(head: bytes | str, filename: str | None = None) -> str:
