@@ -324,9 +324,17 @@ def skill_records(
     # per origin t: its physics rates, the orders below the background, its fitted shapes
     # (those with t ≥ their fewest points); then every origin's predictions at once
     origins, rates, rests, fits = [], [], [], []
-    for t in range(max(2, k - int(max_origins)), k):
-        own = None
-        if t >= cb.MIN_PROFILES:
+    ts = range(max(2, k - int(max_origins)), k)
+    owns = None
+    if not order_error:  # the refits of the origins together (the same fits)
+        try:
+            owns = cb.fit_prefixes(d, a, g, [t for t in ts if t >= cb.MIN_PROFILES])
+        except (WheelpolyError, ValueError, FloatingPointError):
+            owns = None
+    own_of = dict(zip([t for t in ts if t >= cb.MIN_PROFILES], owns or [], strict=False))
+    for t in ts:
+        own = own_of.get(t)
+        if owns is None and t >= cb.MIN_PROFILES:
             try:
                 own = cb.fit_wheel(d[:t], a[:t], g, order_error=order_error)
             except (WheelpolyError, ValueError, FloatingPointError):

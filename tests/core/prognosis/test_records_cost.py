@@ -192,3 +192,47 @@ def test_wheel_fits_equal_those_of_scipys_nnls(histories, monkeypatch):
     assert len(new) > 50
     assert new == old
     assert len({f.noise_db for f in new}) > 20  # the NNLS decided them
+
+
+def _fit_or_none(d, a, g):
+    from wheelpoly_core.errors import WheelpolyError
+
+    try:
+        return cb._fit_wheel(d, a, g, cb.MIN_PROFILES, 1.0, 3.0)
+    except (WheelpolyError, ValueError):
+        return None
+
+
+def test_prefix_fits_equal_fit_wheel_prefix_by_prefix(histories):
+    """``fit_prefixes`` (every prefix's sums in one (T, K, J) array) against ``_fit_wheel``
+    of each prefix: every field equal, None where the fit raises."""
+    rng = np.random.default_rng(5)
+    cases = _band(histories) + _corner_cases()
+    n_fits = n_none = 0
+    for d, a in cases:
+        for g in (
+            np.linspace(0.02, 0.2, a.shape[1]),
+            rng.normal(0.1, 0.1, a.shape[1]),
+            np.where(np.arange(a.shape[1]) % 3 == 0, 0.0, 0.1),  # orders without growth
+            np.zeros(a.shape[1]),  # no growth at all: every fit fails
+        ):
+            ts = list(range(2, d.size + 1))
+            cb._FIT_CACHE.clear()
+            got = cb.fit_prefixes(d, a, g, ts)
+            want = [_fit_or_none(d[:t], a[:t], g) for t in ts]
+            assert got == want
+            n_fits += sum(f is not None for f in got)
+            n_none += sum(f is None for f in got)
+    assert n_fits > 200
+    assert n_none > 40
+
+
+def test_prefix_fits_share_fit_wheels_cache(histories):
+    d, a = _band(histories)[0]
+    g = np.linspace(0.02, 0.2, 21)
+    cb._FIT_CACHE.clear()
+    first = cb.fit_wheel(d[:4], a[:4], g)
+    got = cb.fit_prefixes(d, a, g, [3, 4, 5])
+    assert got[1] is first  # served from the cache
+    assert cb.fit_wheel(d[:5], a[:5], g) is got[2]  # and kept for fit_wheel
+    assert got[0] == _fit_or_none(d[:3], a[:3], g)
