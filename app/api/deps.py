@@ -67,7 +67,9 @@ async def get_session(request: Request) -> AsyncIterator[Session]:
         session.close()
 
 
-def get_settings_dep(request: Request) -> Settings:
+async def get_settings_dep(request: Request) -> Settings:
+    """The app's settings. An *async* function: FastAPI runs a sync dependency in the thread
+    pool, a hop per request for an attribute read."""
     return request.app.state.settings
 
 
