@@ -182,7 +182,10 @@ def trainset_forecast_rows(session: Session, trainset: str) -> tuple[list[tuple]
     made from, so the upload-time refresh also learns whether its own wheel has a row (and
     from which profile) without a query of its own — and, in the same statement, the
     ``shapes`` of the latest stored shape choice (None when none is stored; :data:`NOT_READ`
-    when the trainset has no row to carry it)."""
+    when the trainset has no row to carry it). Ordered by wheel id: the fleet prior and the
+    pooled records sum over these rows, so an unordered read (PostgreSQL's heap order, which
+    UPDATEs and page pruning move) changed the last bit of an upload's forecast from run to
+    run (as :func:`stored_own_fits_except` orders them)."""
     from sqlalchemy import Text, cast
 
     from app.db.models import ShapeChoice
@@ -190,9 +193,9 @@ def trainset_forecast_rows(session: Session, trainset: str) -> tuple[list[tuple]
     fc = WheelForecast
     latest = select(ShapeChoice.shapes).order_by(ShapeChoice.id.desc()).limit(1).scalar_subquery()
     got = session.execute(
-        select(fc.wheel_id, cast(fc.own_fit, Text), fc.profile_id, latest).where(
-            fc.trainset == trainset
-        )
+        select(fc.wheel_id, cast(fc.own_fit, Text), fc.profile_id, latest)
+        .where(fc.trainset == trainset)
+        .order_by(fc.wheel_id)
     ).all()
     if not got:
         return [], NOT_READ
