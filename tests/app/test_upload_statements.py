@@ -51,3 +51,82 @@ def test_the_response_of_an_upload_reads_nothing(app, client, auth, monkeypatch,
     # the stored row agrees with the answer
     got = client.get(f"/api/v1/profiles/{body['id']}", headers=auth("uploader")).json()
     assert got["withdrawn_at"] is None and got["revision"] == 1
+
+
+def _forecast_rows(session):
+    from app.db.models import WheelForecast
+
+    cols = ("wheel_id", "trainset", "mode", "profile_id", "own_fit", "result", "km_to_alarm")
+    return {
+        f.wheel_id: tuple(getattr(f, c) for c in cols)
+        for f in session.query(WheelForecast).order_by(WheelForecast.wheel_id)
+    }
+
+
+@pytest.mark.parametrize("path", ["upsert", "savepoint"])
+def test_insert_forecasts_inserts_new_rows_and_hands_existing_ones_to_the_fallback(app, path):
+    """``insert_forecasts`` with one wheel that has a row already (a concurrent writer's):
+    the others are inserted, that one goes through the fallback (which updates it), and the
+    end state is the same by ``INSERT … ON CONFLICT DO NOTHING RETURNING`` (no savepoint)
+    and by the savepoint path kept for other databases; the upsert hands only the
+    conflicting row to the fallback, with no SAVEPOINT statement."""
+    from datetime import UTC, datetime
+
+    from app.db import repositories as repo
+    from app.db.models import WheelForecast
+
+    with app.state.sessionmaker() as session:
+        dialect = session.get_bind().dialect
+        if path == "savepoint":
+            app_flag = dialect.insert_executemany_returning
+            dialect.insert_executemany_returning = False
+        try:
+            wheels = [
+                repo.get_or_create_wheel(session, repo.WheelPosition("QF-1", 1, a, "L"))
+                for a in (1, 2, 3)
+            ]
+            session.flush()
+            now = datetime(2026, 1, 2, tzinfo=UTC)
+
+            def values(w, km):
+                return dict(wheel_id=w.id, trainset="QF-1", mode="screening", job_id=None,
+                            profile_id=None, own_fit={"k": km}, result={"km": km},
+                            updated_at=now, km_to_alarm=km)  # fmt: skip
+
+            pre = values(wheels[1], 1.0)
+            session.add(WheelForecast(**pre))
+            session.flush()
+            handed = []
+
+            def fallback(r):
+                handed.append(r["wheel_id"])
+                repo.insert_forecast(session, r.pop("wheel_id"), r)
+
+            statements: list[str] = []
+            listen = lambda *a: statements.append(a[2])  # noqa: E731
+            event.listen(session.get_bind(), "before_cursor_execute", listen)
+            try:
+                repo.insert_forecasts(
+                    session,
+                    [values(w, km) for w, km in zip(wheels, (10.0, 20.0, 30.0), strict=True)],
+                    fallback,
+                )
+                session.flush()
+            finally:
+                event.remove(session.get_bind(), "before_cursor_execute", listen)
+            got = _forecast_rows(session)
+            session.rollback()
+        finally:
+            if path == "savepoint":
+                dialect.insert_executemany_returning = app_flag
+    ids = [w.id for w in wheels]
+    assert got == {
+        wid: (wid, "QF-1", "screening", None, {"k": km}, {"km": km}, km)
+        for wid, km in zip(ids, (10.0, 20.0, 30.0), strict=True)
+    }
+    if path == "upsert":
+        assert handed == [ids[1]]
+        assert not [s for s in statements[:1] if "SAVEPOINT" in s.upper()]
+        assert "ON CONFLICT" in statements[0].upper()
+    else:
+        assert handed == ids  # the whole batch through the fallback

@@ -19,6 +19,7 @@ from app.db.models import (
     WheelHealth,
 )
 from app.db.repositories.calendar import latest_time
+from app.db.session import core_execute
 
 __all__ = [
     "NOT_READ",
@@ -92,15 +93,37 @@ def update_forecasts(session: Session, rows: list[dict[str, Any]]) -> None:
 
 def insert_forecasts(session: Session, rows: list[dict[str, Any]], fallback) -> None:
     """Insert many wheels' forecast rows in one statement (no commit); when one exists
-    already (a concurrent writer inserted it), each row goes through *fallback(row)*
-    instead (:func:`insert_forecast`'s update of the existing row)."""
+    already (a concurrent writer inserted it), that row goes through *fallback(row)* instead
+    (:func:`insert_forecast`'s update of the existing row).
+
+    PostgreSQL and SQLite (≥ 3.35: ``RETURNING``): ``INSERT … ON CONFLICT (wheel_id) DO
+    NOTHING RETURNING wheel_id``, the rows not returned through *fallback* — one statement
+    where a savepoint around the insert took three round trips (``SAVEPOINT``, the insert,
+    ``RELEASE``; an upload's first forecast of its wheel). Elsewhere, the insert in a
+    savepoint and, on a conflict, every row through *fallback*: the same end state."""
     from sqlalchemy import insert
 
     if not rows:
         return
+    t = WheelForecast.__table__
+    dialect = session.get_bind().dialect
+    if dialect.name in ("postgresql", "sqlite") and dialect.insert_executemany_returning:
+        if dialect.name == "postgresql":
+            from sqlalchemy.dialects.postgresql import insert as upsert
+        else:
+            from sqlalchemy.dialects.sqlite import insert as upsert
+        stmt = (
+            upsert(t).on_conflict_do_nothing(index_elements=[t.c.wheel_id]).returning(t.c.wheel_id)
+        )
+        params = rows[0] if len(rows) == 1 else rows
+        done = set(core_execute(session, stmt, params).scalars())
+        for r in rows:
+            if r["wheel_id"] not in done:
+                fallback(r)
+        return
     try:
         with session.begin_nested():
-            session.execute(insert(WheelForecast.__table__), rows)
+            session.execute(insert(t), rows)
     except IntegrityError:
         for r in rows:
             fallback(r)
