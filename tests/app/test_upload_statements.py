@@ -130,3 +130,44 @@ def test_insert_forecasts_inserts_new_rows_and_hands_existing_ones_to_the_fallba
         assert "ON CONFLICT" in statements[0].upper()
     else:
         assert handed == ids  # the whole batch through the fallback
+
+
+def test_the_mileage_checks_one_read_equals_its_two(app):
+    """``reprofilings_and_neighbours`` (one statement) gives the re-profilings of
+    ``reprofiling_marks`` (the same ids, dates with their time zone, mileages) and the
+    neighbours of ``mileage_neighbours`` bounded by them, over a grid of times and
+    exclusions on a wheel with re-profilings, profiles, recordings, a withdrawn record and
+    equal times; and a wheel with no re-profiling."""
+    import itertools
+
+    from app.db import repositories as repo
+    from app.db.models import AxleboxRecording, Profile
+    from tests.app.test_upload_queries import _day, _wheel_with_history
+
+    with app.state.sessionmaker() as session:
+        wheel = _wheel_with_history(session)
+        ids = sorted(
+            (kind, r.id)
+            for kind, model in (("profile", Profile), ("axlebox_recording", AxleboxRecording))
+            for r in session.query(model).filter_by(wheel_id=wheel.id)
+        )
+        old_marks = repo.reprofiling_marks(session, wheel.id)
+        days = [0, 5, 29.9, 30, 30.1, 45, 50, 60, 61, 119, 120, 125, 130, 199, 200, 201, 220, 400]
+        found = 0
+        for d, exclude in itertools.product(days, [None, *ids[:4]]):
+            at = _day(d)
+            marks, prev, nxt = repo.reprofilings_and_neighbours(session, wheel.id, at, exclude)
+            assert sorted(tuple(r) for r in marks.rows) == sorted(tuple(r) for r in old_marks.rows)
+            assert all(r.done_at.tzinfo is not None for r in marks.rows)
+            before, after = old_marks.done_at_or_before(at), old_marks.first_after(at)
+            bounds = (before and before.done_at, after and after.done_at)
+            old = repo.mileage_neighbours(session, wheel.id, at, exclude, bounds=bounds)
+            assert (prev, nxt) == old, (d, exclude)
+            assert (prev, nxt) == repo.mileage_neighbours(session, wheel.id, at, exclude)
+            found += (prev is not None) + (nxt is not None)
+        assert found > 100  # neighbours found on both sides, not only None
+        other = repo.get_or_create_wheel(session, repo.WheelPosition("QX-2", 1, 1, "L"))
+        session.flush()
+        marks, prev, nxt = repo.reprofilings_and_neighbours(session, other.id, _day(10))
+        assert marks.rows == () and prev is None and nxt is None
+        session.rollback()

@@ -4,6 +4,7 @@ upload's pre-analysis context and the neighbours in time of the mileage plausibi
 from __future__ import annotations
 
 import functools
+from collections import namedtuple
 from dataclasses import dataclass
 from datetime import datetime
 
@@ -14,7 +15,7 @@ from app.db.base import UTCDateTime
 from app.db.models import AxleboxRecording, Profile, Reprofiling, Wheel
 from app.db.session import core_execute
 
-__all__ = ["Neighbour", "mileage_neighbours", "upload_context"]
+__all__ = ["Neighbour", "mileage_neighbours", "reprofilings_and_neighbours", "upload_context"]
 
 
 @functools.cache
@@ -173,3 +174,74 @@ def mileage_neighbours(
         row = session.execute(stmt, params).first()
         out.append(None if row is None else Neighbour(row.kind, row.id, row.at, row.mileage_km))
     return out[0], out[1]
+
+
+#: A re-profiling of :func:`reprofilings_and_neighbours` (the columns of
+#: :func:`~.wheels.reprofiling_marks`' rows).
+MarkRow = namedtuple("MarkRow", ["id", "done_at", "mileage_km"])
+
+
+@functools.cache
+def _marks_and_neighbours_statement():
+    """The wheel's re-profilings (``side`` 2) and both neighbours of ``at`` (``side`` 0:
+    before, 1: after) in one statement: the neighbours bounded by the re-profiling dates
+    around ``at`` as :func:`_neighbour_statements` bounds them (the latest done at or before
+    ``at``, the first after it: the dates :class:`~.wheels.ReprofilingMarks` gives
+    :func:`_neighbour_pair_statement`)."""
+    wheel_id = bindparam("wheel_id", type_=Integer)
+    at = bindparam("at", type_=UTCDateTime())
+    m = _measurements_of_wheel()
+    start = (
+        select(func.max(Reprofiling.done_at))
+        .where(Reprofiling.wheel_id == wheel_id, Reprofiling.done_at <= at)
+        .scalar_subquery()
+    )
+    end = (
+        select(func.min(Reprofiling.done_at))
+        .where(Reprofiling.wheel_id == wheel_id, Reprofiling.done_at > at)
+        .scalar_subquery()
+    )
+    prev = (
+        select(literal(0).label("side"), m)
+        .where(m.c.at < at, (start.is_(None)) | (m.c.at >= start))
+        .order_by(m.c.at.desc(), m.c.mileage_km.desc())
+        .limit(1)
+        .subquery()
+    )
+    nxt = (
+        select(literal(1).label("side"), m)
+        .where(m.c.at > at, (end.is_(None)) | (m.c.at < end))
+        .order_by(m.c.at, m.c.mileage_km)
+        .limit(1)
+        .subquery()
+    )
+    marks = select(
+        literal(2).label("side"),
+        literal("reprofiling").label("kind"),
+        Reprofiling.id.label("id"),
+        Reprofiling.done_at.label("at"),
+        Reprofiling.mileage_km.label("mileage_km"),
+    ).where(Reprofiling.wheel_id == wheel_id)
+    return union_all(select(prev), select(nxt), marks)
+
+
+def reprofilings_and_neighbours(
+    session: Session, wheel_id: int, at: datetime, exclude: tuple[str, int] | None = None
+):
+    """``(marks, previous, next)`` in one round trip: the wheel's re-profilings as
+    :func:`~.wheels.reprofiling_marks` gives them (:class:`~.wheels.ReprofilingMarks`) and
+    :func:`mileage_neighbours` of *at* (less *exclude*) within the re-profiling interval
+    that holds it — the mileage check's two reads (the neighbours' bounds computed in the
+    statement from the same re-profilings)."""
+    from app.db.repositories.wheels import ReprofilingMarks
+
+    kind, rid = exclude or ("", 0)
+    params = {"wheel_id": wheel_id, "at": at, "ex_kind": kind, "ex_id": rid}
+    found: list[Neighbour | None] = [None, None]
+    marks = []
+    for row in core_execute(session, _marks_and_neighbours_statement(), params):
+        if row.side == 2:
+            marks.append(MarkRow(row.id, row.at, row.mileage_km))
+        else:
+            found[row.side] = Neighbour(row.kind, row.id, row.at, row.mileage_km)
+    return ReprofilingMarks(tuple(marks)), found[0], found[1]

@@ -301,15 +301,11 @@ def check_mileage(
     *mileage_km* exceeds by more than the tolerance.
 
     Returns the wheel's re-profilings (:class:`~app.db.repositories.ReprofilingMarks`, read
-    once here: the caller derives the record's mileage since re-profiling from them). Two
-    round trips: the re-profilings, then both neighbours."""
-    marks = repo.reprofiling_marks(session, wheel_id)
-    rp_before, rp_after = marks.done_at_or_before(at), marks.first_after(at)
-    bounds = (
-        None if rp_before is None else rp_before.done_at,
-        None if rp_after is None else rp_after.done_at,
-    )
-    prev, nxt = repo.mileage_neighbours(session, wheel_id, at, exclude, bounds=bounds)
+    once here: the caller derives the record's mileage since re-profiling from them). One
+    round trip: the re-profilings and both neighbours
+    (:func:`~app.db.repositories.reprofilings_and_neighbours`)."""
+    marks, prev, nxt = repo.reprofilings_and_neighbours(session, wheel_id, at, exclude)
+    rp_before = marks.done_at_or_before(at)
     tol, jump = s.mileage_tolerance_km, s.mileage_max_jump_km
     problems = []
 
