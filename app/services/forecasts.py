@@ -427,11 +427,10 @@ def load_inputs(
         since = None if rp is None else rp.mileage_km
     else:
         since = since_km
-    profiles = repo.list_profiles(
-        session, wheel.id, since_mileage_km=since, options=_PROFILE_COLUMNS
-    )
-    amps = _cached_band_amplitudes(session, profiles, band)
-    inputs, last = _history(wheel, profiles, since, amps, s)
+    # plain rows of the columns read (as the bulk load reads them), not ORM objects
+    rows = repo.input_rows_of_wheel(session, wheel.id, since_mileage_km=since)
+    amps = _row_band_amplitudes(session, rows, band)
+    inputs, last = _history(wheel, rows, since, amps, s)
     if last is None:
         return inputs
     fresh = None
@@ -445,7 +444,10 @@ def load_inputs(
         start = _cached_start(last) if drained else None  # the upload's, left for its drain
         if start is None and analysis is None:  # the start reads neither the flats nor the
             lean = {} if keep_analysis else {"third_octave": False, "flats": False}  # bands
-            samples = repo.profile_samples(last, store_for(s))
+            stored = (
+                last if isinstance(last, Profile) else repo.profile_for_samples(session, last.id)
+            )
+            samples = repo.profile_samples(stored, store_for(s))
             analysis = analyze_profile(samples, radius_m=radius, **lean)
         if start is None:
             start = start_profile(analysis)

@@ -171,3 +171,79 @@ def test_the_mileage_checks_one_read_equals_its_two(app):
         marks, prev, nxt = repo.reprofilings_and_neighbours(session, other.id, _day(10))
         assert marks.rows == () and prev is None and nxt is None
         session.rollback()
+
+
+def _old_load_inputs(session, wheel, s):
+    """``load_inputs`` as before: the wheel's profiles as ORM objects (``load_only``), their
+    band amplitudes from those objects, the latest one's samples read through it."""
+    import dataclasses
+
+    from app.db import repositories as repo
+    from app.db.sample_files import store_for
+    from app.services import forecasts as fsvc
+    from wheelpoly_core.analysis import analyze_profile
+    from wheelpoly_core.prognosis.trajectory import start_profile
+
+    band = (s.order_band_low, s.order_band_high)
+    rp = repo.last_reprofiling(session, wheel.id)
+    since = None if rp is None else rp.mileage_km
+    profiles = repo.list_profiles(
+        session, wheel.id, since_mileage_km=since, options=fsvc._PROFILE_COLUMNS
+    )
+    amps = fsvc._cached_band_amplitudes(session, profiles, band)
+    inputs, last = fsvc._history(wheel, profiles, since, amps, s)
+    samples = repo.profile_samples(last, store_for(s))
+    analysis = analyze_profile(
+        samples, radius_m=float(last.radius_m), third_octave=False, flats=False
+    )
+    return dataclasses.replace(inputs, start=start_profile(analysis))
+
+
+def test_the_refresh_inputs_from_plain_rows_equal_those_from_row_objects(app, client, auth):
+    """``load_inputs`` reads the wheel's profiles as plain rows (no ORM objects): the same
+    history, band amplitudes and start (re-analysed from the stored samples, read through
+    ``profile_for_samples``) as from the profiles' row objects, on a wheel with a
+    re-profiling, equal mileages and a withdrawn profile."""
+    import dataclasses
+
+    import numpy as np
+
+    from app.db import repositories as repo
+    from app.services import forecasts as fsvc
+
+    s = app.state.settings
+    ids = []
+    for i, km in enumerate((10_000.0, 12_000.0, 12_000.0, 15_000.0, 18_000.0)):
+        r = _upload(client, auth, km, seed=i, day=i + 1)
+        assert r.status_code == 201, r.text
+        ids.append(r.json()["id"])
+    r = client.delete(f"/api/v1/profiles/{ids[3]}", headers=auth("uploader"))
+    assert r.status_code in (200, 204), r.text
+    with app.state.sessionmaker() as session:
+        wheel = repo.get_wheel_by_key(session, "CR400-0101/1/4/L")
+        for reprofile in (False, True):
+            if reprofile:  # a re-profiling between the second and third profiles' mileages
+                from datetime import UTC, datetime
+
+                from app.db.models import Reprofiling
+
+                session.add(Reprofiling(wheel_id=wheel.id, mileage_km=11_000.0,
+                                        done_at=datetime(2026, 11, 2, 12, tzinfo=UTC)))  # fmt: skip
+                session.flush()
+            session.expunge_all()
+            wheel = repo.get_wheel_by_key(session, "CR400-0101/1/4/L")
+            new = fsvc.load_inputs(session, wheel, s)
+            session.expunge_all()
+            wheel = repo.get_wheel_by_key(session, "CR400-0101/1/4/L")
+            old = _old_load_inputs(session, wheel, s)
+            assert len(new.mileage_km) == (2 if reprofile else 3)
+            for f in dataclasses.fields(new):
+                a, b = getattr(new, f.name), getattr(old, f.name)
+                if f.name == "start":
+                    for g in ("order", "amplitude_um", "level_db", "track_spectra"):
+                        assert np.array_equal(getattr(a, g), getattr(b, g)), g
+                elif isinstance(a, np.ndarray):
+                    assert a.dtype == b.dtype and np.array_equal(a, b), f.name
+                else:
+                    assert a == b, f.name
+        session.rollback()

@@ -4,12 +4,14 @@ left out of every list and "latest" query; :func:`get_profile` still returns the
 from __future__ import annotations
 
 from collections import namedtuple
+from functools import cache
 
-from sqlalchemy import func, select
-from sqlalchemy.orm import Session
+from sqlalchemy import Float, Integer, bindparam, func, select
+from sqlalchemy.orm import Session, load_only
 
 from app.db.models import Profile, Wheel
 from app.db.repositories.samples import stored_arrays
+from app.db.session import core_execute
 from app.schemas.common import MAX_ID
 
 __all__ = [
@@ -19,11 +21,13 @@ __all__ = [
     "get_profile",
     "get_profile_by_hash",
     "health_rows_of_profiles",
+    "input_rows_of_wheel",
     "input_rows_of_wheels",
     "latest_profile",
     "list_profiles",
     "order_amplitudes_of_profiles",
     "profile_blobs",
+    "profile_for_samples",
     "profile_samples",
     "profiles_by_ids",
     "profiles_with_wheels",
@@ -133,6 +137,41 @@ INPUT_COLUMNS = (
 #: A row of :data:`INPUT_COLUMNS` (a named tuple: its fields are read several times per
 #: profile, and a named tuple's attribute is ≈ 10× cheaper to read than a SQLAlchemy Row's).
 InputRow = namedtuple("InputRow", [c.key for c in INPUT_COLUMNS])
+
+
+@cache
+def _input_rows_statement(since: bool):
+    """:func:`list_profiles`' statement (the same conditions and order) of the
+    :data:`INPUT_COLUMNS` only, ``:wheel_id`` (and ``:since``) bound per call."""
+    stmt = select(*INPUT_COLUMNS).where(
+        Profile.wheel_id == bindparam("wheel_id", type_=Integer), Profile.withdrawn_at.is_(None)
+    )
+    if since:
+        stmt = stmt.where(Profile.mileage_km >= bindparam("since", type_=Float))
+    return stmt.order_by(Profile.mileage_km, Profile.measured_at)
+
+
+def input_rows_of_wheel(
+    session: Session, wheel_id: int, *, since_mileage_km: float | None = None
+) -> list[InputRow]:
+    """The :data:`INPUT_COLUMNS` of :func:`list_profiles`' profiles (the wheel's active ones
+    since *since_mileage_km*, by mileage, then time) as plain rows (:data:`InputRow`): no ORM
+    objects enter the session (building them, and the ORM's per-statement work, was most of
+    the upload-time refresh's read of its inputs)."""
+    params: dict = {"wheel_id": wheel_id}
+    if since_mileage_km is not None:
+        params["since"] = since_mileage_km
+    rows = core_execute(session, _input_rows_statement(since_mileage_km is not None), params)
+    return list(map(InputRow._make, rows))
+
+
+def profile_for_samples(session: Session, profile_id: int) -> Profile | None:
+    """The profile with what :func:`profile_samples` reads loaded (its sample blob or file
+    key, spacing and device metadata; not its analysis): the session's object when it holds
+    one."""
+    cols = (Profile.samples, Profile.samples_uri, Profile.spacing_mm, Profile.content_hash,
+            Profile.device_metadata)  # fmt: skip
+    return session.get(Profile, profile_id, options=[load_only(*cols)])
 
 
 def input_rows_of_wheels(session: Session, wheel_ids) -> list[InputRow]:
