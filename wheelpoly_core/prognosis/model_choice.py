@@ -68,6 +68,7 @@ from wheelpoly_core.prognosis.shapes import (
     _clip_delta,
     _column_mm,
     fit_order_shapes,
+    fit_prefix_shapes,
     min_points,
 )
 from wheelpoly_core.statistics import median_of
@@ -332,6 +333,12 @@ def skill_records(
         except (WheelpolyError, ValueError, FloatingPointError):
             owns = None
     own_of = dict(zip([t for t in ts if t >= cb.MIN_PROFILES], owns or [], strict=False))
+    sigs = {t: signal_orders(a[:t]) for t in ts}
+    with_signal = [t for t in ts if sigs[t].any()]
+    # the shapes of the origins with a signal order, their lines together; (lv[:t]: the
+    # prefix's own levels, _levels being elementwise)
+    shape_fits = dict(zip(with_signal, fit_prefix_shapes(d, lv, with_signal, fitted),
+                          strict=True))  # fmt: skip
     for t in ts:
         own = own_of.get(t)
         if owns is None and t >= cb.MIN_PROFILES:
@@ -339,9 +346,8 @@ def skill_records(
                 own = cb.fit_wheel(d[:t], a[:t], g, order_error=order_error)
             except (WheelpolyError, ValueError, FloatingPointError):
                 own = None
-        sig = signal_orders(a[:t])
-        # (lv[:t]: the prefix's own levels, _levels being elementwise)
-        f = fit_order_shapes(d[:t], lv[:t], fitted) if sig.any() else {}
+        sig = sigs[t]
+        f = shape_fits.get(t, {})
         origins.append(t)
         rates.append(cb.calibrate(own, prior).order_rates(g)[0])
         rests.append(~sig)

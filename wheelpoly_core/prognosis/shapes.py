@@ -45,6 +45,7 @@ __all__ = [
     "ShapeFits",
     "fit_empirical_law",
     "fit_order_shapes",
+    "fit_prefix_shapes",
     "min_points",
 ]
 
@@ -192,11 +193,65 @@ def fit_order_shapes(distance_km, level_db, shapes=FITTED_SHAPES):
     k = x.size
     if y.ndim != 2 or y.shape[0] != k or not np.isfinite(y).all():
         raise InsufficientData("levels must be finite, (K, J)", field="level_db")
-    xk = float(x[-1])
-    out = ShapeFits()
     flat = bool(x.max() - x.min() == 0)  # one distance: no shape (np.ptp's number)
     lines = _shape_lines(x, y, [s for s in ("rm_law", "linear_um")
                                 if s in shapes and k >= _MIN_POINTS[s] and not flat])  # fmt: skip
+    return _fit_shapes(x, y, shapes, lines, flat)
+
+
+def fit_prefix_shapes(distance_km, level_db, lengths, shapes=FITTED_SHAPES) -> list:
+    """``[fit_order_shapes(distance_km[:t], level_db[:t], shapes) for t in lengths]`` (the
+    held-out origins of ``model_choice.skill_records``; t ≥ 2), the least-squares lines of
+    :func:`_shape_lines` of every prefix in one (T, K, 3J) pass: the columns (levels,
+    ln L, amplitudes) and weights of the whole history once, the rows beyond a prefix
+    weighted 0 (its sums over the profiles add ±0.0 after its own rows, in the same order:
+    the same lines); the rest of each fit prefix by prefix. Anything else (one order, not
+    both ``rm_law`` and ``linear_um``, a non-finite level, a prefix of one profile) prefix
+    by prefix through :func:`fit_order_shapes`."""
+    x = np.asarray(distance_km, dtype=float) / 1e3
+    y = np.asarray(level_db, dtype=float)
+    lengths = [int(t) for t in lengths]
+    if (
+        y.ndim != 2
+        or y.shape[0] != x.size
+        or y.shape[1] < 2
+        or not ("rm_law" in shapes and "linear_um" in shapes)
+        or not lengths
+        or min(lengths) < 2
+        or not np.isfinite(y).all()
+    ):
+        d = np.asarray(distance_km, dtype=float)
+        return [fit_order_shapes(d[:t], y[:t], shapes) for t in lengths]
+    k, j = y.shape
+    ones = np.ones_like(y)  # _shape_lines' columns and weights, side by side
+    v = np.hstack([y, np.log(np.maximum(y, _MIN_RM_LEVEL_DB)),
+                   10.0 ** (np.minimum(y, _MAX_DELTA_DB) / 20.0)])  # fmt: skip
+    real = (np.arange(k)[None, :] < np.asarray(lengths)[:, None])[:, :, None]
+    w = np.where(real, np.hstack([ones, y**2, ones]), 0.0)  # (T, K, 3J)
+    # _line's sums, every prefix at once
+    sw = w.sum(axis=1)
+    xm = (w * x[:, None]).sum(axis=1) / sw
+    ym = (w * v).sum(axis=1) / sw
+    dx = x[:, None] - xm[:, None, :]
+    sxx = (w * dx**2).sum(axis=1)
+    num = (w * dx * (v - ym[:, None, :])).sum(axis=1)
+    slope = np.where(sxx > 0, num / np.where(sxx > 0, sxx, 1), 0.0)
+    icpt = ym - slope * xm
+    out = []
+    for i, t in enumerate(lengths):
+        xt = x[:t]
+        flat = bool(xt.max() - xt.min() == 0)
+        lines = {s: (icpt[i, m * j : (m + 1) * j], slope[i, m * j : (m + 1) * j])
+                 for m, s in enumerate(("rate", "rm_law", "linear_um"))}  # fmt: skip
+        out.append(_fit_shapes(xt, y[:t], shapes, lines, flat))
+    return out
+
+
+def _fit_shapes(x, y, shapes, lines, flat: bool):
+    """:func:`fit_order_shapes` from its lines (x [Mm] (K,), levels (K, J))."""
+    k = x.size
+    xk = float(x[-1])
+    out = ShapeFits()
     rate = lines["rate"][1]
     # each shape a law of uu = u/10³ as a column (P, 1) [Mm], clipped by ShapeFits (its
     # callables, :meth:`ShapeFits.at`) or by its caller (:meth:`ShapeFits.raw`): several at

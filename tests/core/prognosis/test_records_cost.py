@@ -236,3 +236,42 @@ def test_prefix_fits_share_fit_wheels_cache(histories):
     assert got[1] is first  # served from the cache
     assert cb.fit_wheel(d[:5], a[:5], g) is got[2]  # and kept for fit_wheel
     assert got[0] == _fit_or_none(d[:3], a[:3], g)
+
+
+def _same_fits(got, want):
+    assert list(got) == list(want)
+    assert list(got.params) == list(want.params)
+    for s, (law, params) in want.params.items():
+        glaw, gparams = got.params[s]
+        assert glaw is law
+        assert len(gparams) == len(params)
+        for p, q in zip(gparams, params, strict=True):
+            assert np.array_equal(p, q)
+            assert np.array_equal(np.signbit(p), np.signbit(q))
+
+
+def test_prefix_shapes_equal_fit_order_shapes_prefix_by_prefix(histories):
+    """``fit_prefix_shapes`` (the lines of every prefix in one (T, K, 3J) array) against
+    ``fit_order_shapes`` of each prefix: the same shapes, laws and parameters."""
+    n = 0
+    for d, a in _band(histories) + _corner_cases():
+        lv = mc._levels(a)
+        ts = list(range(2, d.size + 1))
+        got = shp.fit_prefix_shapes(d, lv, ts)
+        for t, fits in zip(ts, got, strict=True):
+            _same_fits(fits, shp.fit_order_shapes(d[:t], lv[:t]))
+            n += len(fits)
+        for sub in ([3], ts[-2:], [d.size]):  # any set of lengths
+            for t, fits in zip(sub, shp.fit_prefix_shapes(d, lv, sub), strict=True):
+                _same_fits(fits, shp.fit_order_shapes(d[:t], lv[:t]))
+    assert n > 500
+    d, a = _corner_cases()[0]
+    lv = mc._levels(a)
+    for shapes in (["rate", "recent"], ["rm_law"]):  # (prefix by prefix)
+        for t, fits in zip([2, 5], shp.fit_prefix_shapes(d, lv, [2, 5], shapes), strict=True):
+            _same_fits(fits, shp.fit_order_shapes(d[:t], lv[:t], shapes))
+    bad = lv.copy()
+    bad[-1, 0] = np.nan  # the prefixes before it fit, the whole one raises, as before
+    _same_fits(shp.fit_prefix_shapes(d, bad, [4])[0], shp.fit_order_shapes(d[:4], lv[:4]))
+    with pytest.raises(shp.InsufficientData):
+        shp.fit_prefix_shapes(d, bad, [4, d.size])
