@@ -144,12 +144,13 @@ def insert_forecast(session: Session, wheel_id: int, values: dict[str, Any]) -> 
 
 
 def stored_own_fits(session: Session, trainsets) -> list[tuple[int, dict | None]]:
-    """(wheel id, stored own fit JSON) of every forecast row of *trainsets*."""
+    """(wheel id, stored own fit JSON) of every forecast row of *trainsets*, by wheel id (the
+    order in which the fleet prior sums them: :func:`trainset_forecast_rows`)."""
     return list(
         session.execute(
-            select(WheelForecast.wheel_id, WheelForecast.own_fit).where(
-                WheelForecast.trainset.in_(sorted(set(trainsets)))
-            )
+            select(WheelForecast.wheel_id, WheelForecast.own_fit)
+            .where(WheelForecast.trainset.in_(sorted(set(trainsets))))
+            .order_by(WheelForecast.wheel_id)
         ).all()
     )
 
@@ -187,9 +188,9 @@ def stored_own_fit_texts(session: Session, trainsets) -> list[tuple[int, str | N
 
     return list(
         session.execute(
-            select(WheelForecast.wheel_id, cast(WheelForecast.own_fit, Text)).where(
-                WheelForecast.trainset.in_(sorted(set(trainsets)))
-            )
+            select(WheelForecast.wheel_id, cast(WheelForecast.own_fit, Text))
+            .where(WheelForecast.trainset.in_(sorted(set(trainsets))))
+            .order_by(WheelForecast.wheel_id)
         ).all()
     )
 
