@@ -1079,6 +1079,11 @@ def refresh_forecast(
         # back-pressure: refreshed here, under the wheel's lock, so its queued request is
         # answered too (the drainer would refresh it again from the same rows)
         repo.delete_refreshes(session, [wheel.id])
+        if not s.forecast_refresh_drain:
+            # the process meant to drain is behind, or not running: this one drains too
+            # (after its commit; claims skip what another drainer holds), so the wheels
+            # queued before the lag do not stay stale
+            _drain_after_commit(session, s)
     since_km = _UNREAD
     if reprofilings is not None:
         since_km = max((r.mileage_km for r in reprofilings.rows), default=None)
@@ -1209,12 +1214,17 @@ def _lagging(session: Session, s: Settings) -> bool:
 def _defer(session: Session, wheel_id: int, s: Settings) -> None:
     """Queue *wheel_id*'s refresh in the session's transaction; drain after its commit (in
     this process unless ``forecast_refresh_drain`` is false: then another process drains,
-    e.g. ``wheelpoly run-jobs``, :func:`drain_until`)."""
+    e.g. ``wheelpoly run-jobs``, :func:`drain_until`; this one drains too only while the
+    queue lags past the bound, :func:`refresh_forecast`)."""
+    repo.enqueue_refresh(session, wheel_id)
+    if s.forecast_refresh_drain:
+        _drain_after_commit(session, s)
+
+
+def _drain_after_commit(session: Session, s: Settings) -> None:
+    """Submit a drain of the queue once *session*'s transaction commits."""
     from sqlalchemy import event
 
-    repo.enqueue_refresh(session, wheel_id)
-    if not s.forecast_refresh_drain:
-        return
     bind = session.get_bind()
 
     def after_commit(_session) -> None:

@@ -285,11 +285,13 @@ def test_without_a_drainer_the_back_pressure_looks_at_the_queue(deferred, client
                                                                 monkeypatch):  # fmt: skip
     """No drainer in this process: its look at the queue is at most
     ``forecast_refresh_look_s`` old. A lag that arises after the look is seen at the next
-    look (the stated bound: the back-pressure starts at most that much later), and then the
-    upload refreshes in its own transaction."""
+    look (the stated bound: the back-pressure starts at most that much later); then the
+    upload refreshes in its own transaction and submits a drain of its own (the process
+    meant to drain is behind, or was never started)."""
     app = deferred
     app.state.settings.forecast_refresh_drain = False
-    monkeypatch.setattr(fsvc, "drain_later", lambda bind, s: None)
+    drains: list = []
+    monkeypatch.setattr(fsvc, "drain_later", lambda bind, s: drains.append(s))
     monkeypatch.setattr(fsvc, "_looked_at", [float("-inf")])
     _upload(client, auth, *HISTORY[0], seed=0, day=1)  # looked: empty; queued
     assert fsvc._looked_at[0] > float("-inf") and fsvc._oldest_pending[0] is None
@@ -297,9 +299,13 @@ def test_without_a_drainer_the_back_pressure_looks_at_the_queue(deferred, client
     _upload(client, auth, *HISTORY[1], seed=1, day=2)  # the look is fresh: still deferred
     assert _count(app, ForecastRefresh) == 1 and _count(app, WheelForecast) == 0
     fsvc._looked_at[0] -= app.state.settings.forecast_refresh_look_s  # a look-interval later
+    assert drains == []  # (queued: the other process drains)
     _upload(client, auth, *HISTORY[2], seed=2, day=3)
     assert fsvc.refresh_lag_s() > 60.0  # the look that started the back-pressure
     assert _count(app, ForecastRefresh) == 0 and _count(app, WheelForecast) == 1
+    # the drainer meant for the queue is behind or gone: this process drains too, after
+    # the commit, so wheels queued before the lag do not stay stale
+    assert len(drains) == 1
     with app.state.sessionmaker() as s:  # the next upload's look: the queue is empty again
         assert not fsvc._lagging(s, app.state.settings)
     assert fsvc.refresh_lag_s() == 0.0
