@@ -19,14 +19,33 @@ from tests.app.helpers import wait_for
 pytestmark = pytest.mark.committed  # the job-running "process" has sessions of its own
 
 
+def _with_run_jobs(settings, done, what: str) -> None:
+    """Run the job-running "process" (an engine of its own, ``run_jobs_until`` on a thread)
+    until ``done(its session factory)``, then stop it; it must have stopped."""
+    from app.db.session import make_engine, make_sessionmaker
+    from app.jobs.runner import run_jobs_until
+
+    engine = make_engine(settings.effective_database_url)
+    factory, stop = make_sessionmaker(engine), threading.Event()
+    runner = threading.Thread(target=run_jobs_until, args=(factory, settings, stop, 0.2),
+                              daemon=True)  # fmt: skip
+    runner.start()
+    try:
+        wait_for(lambda: done(factory), what, 120.0)
+    finally:
+        stop.set()
+        runner.join(60)
+        engine.dispose()
+    assert not runner.is_alive()
+
+
 def _status(factory, jid: int) -> str:
     with factory() as s:
         return s.get(ForecastJob, jid).status
 
 
 def test_a_process_without_jobs_leaves_them_queued_for_the_one_that_runs_them(app, settings, keys):
-    from app.db.session import make_engine, make_sessionmaker
-    from app.jobs.runner import QueueRunner, run_jobs_until
+    from app.jobs.runner import QueueRunner
     from app.main import create_app
 
     app.state.runner.stop_sweeping()  # (the fixture's service, for the keys: runs no job here)
@@ -46,20 +65,9 @@ def test_a_process_without_jobs_leaves_them_queued_for_the_one_that_runs_them(ap
             got = c.get(f"/api/v1/forecasts/{jid}", headers={"X-API-Key": keys["reader"]})
             assert got.json()["status"] == "queued" and got.json()["n_done"] == 0
 
-            engine = make_engine(settings.effective_database_url)  # the other process's
-            factory, stop = make_sessionmaker(engine), threading.Event()
-            runner = threading.Thread(
-                target=run_jobs_until, args=(factory, settings, stop, 0.2), daemon=True
-            )
-            runner.start()
-            try:
-                wait_for(lambda: _status(factory, jid) in ("succeeded", "partial", "failed"),
-                         "the job run by the job-running process", 120.0)  # fmt: skip
-            finally:
-                stop.set()
-                runner.join(60)
-                engine.dispose()
-            assert not runner.is_alive()
+            finished = ("succeeded", "partial", "failed")
+            _with_run_jobs(settings, lambda factory: _status(factory, jid) in finished,
+                           "the job run by the job-running process")  # fmt: skip
             body = c.get(f"/api/v1/forecasts/{jid}", headers={"X-API-Key": keys["reader"]}).json()
             assert body["status"] == "succeeded", body
             assert body["n_done"] == 3 and len(body["results"]) == 3
@@ -82,8 +90,6 @@ def test_uploads_of_a_process_without_a_drainer_are_refreshed_by_run_jobs(app, s
     until the job-running process drains them (its own thread beside the job runner); the
     forecast it stores is read through the first process."""
     from app.db.models import WheelForecast
-    from app.db.session import make_engine, make_sessionmaker
-    from app.jobs.runner import run_jobs_until
     from app.main import create_app
     from tests.app.helpers import form, profile_csv
 
@@ -103,19 +109,8 @@ def test_uploads_of_a_process_without_a_drainer_are_refreshed_by_run_jobs(app, s
                 assert r.status_code == 201, r.text
             time.sleep(0.5)  # nothing in this process drains
             assert _queued(web.state.sessionmaker) == 1
-            engine = make_engine(settings.effective_database_url)  # the other process's
-            factory, stop = make_sessionmaker(engine), threading.Event()
-            runner = threading.Thread(
-                target=run_jobs_until, args=(factory, settings, stop, 0.2), daemon=True
-            )
-            runner.start()
-            try:
-                wait_for(lambda: _queued(factory) == 0, "the queue drained by run-jobs", 120.0)
-            finally:
-                stop.set()
-                runner.join(60)
-                engine.dispose()
-            assert not runner.is_alive()
+            _with_run_jobs(settings, lambda factory: _queued(factory) == 0,
+                           "the queue drained by run-jobs")  # fmt: skip
             with web.state.sessionmaker() as s:  # from the latest profile
                 from sqlalchemy import select
 

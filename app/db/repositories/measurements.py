@@ -96,11 +96,9 @@ def _measurements_of_wheel():
     return union_all(*parts).subquery()
 
 
-@functools.cache
-def _neighbour_statements():
-    wheel_id = bindparam("wheel_id", type_=Integer)
-    at = bindparam("at", type_=UTCDateTime())
-    m = _measurements_of_wheel()
+def _interval_bounds(wheel_id, at):
+    """The re-profiling dates around *at* as scalar subqueries: the latest done at or before
+    it, the first done after it (NULL when there is none)."""
     start = (
         select(func.max(Reprofiling.done_at))
         .where(Reprofiling.wheel_id == wheel_id, Reprofiling.done_at <= at)
@@ -111,6 +109,15 @@ def _neighbour_statements():
         .where(Reprofiling.wheel_id == wheel_id, Reprofiling.done_at > at)
         .scalar_subquery()
     )
+    return start, end
+
+
+@functools.cache
+def _neighbour_statements():
+    wheel_id = bindparam("wheel_id", type_=Integer)
+    at = bindparam("at", type_=UTCDateTime())
+    m = _measurements_of_wheel()
+    start, end = _interval_bounds(wheel_id, at)
     prev = (
         select(m)
         .where(m.c.at < at, (start.is_(None)) | (m.c.at >= start))
@@ -191,16 +198,7 @@ def _marks_and_neighbours_statement():
     wheel_id = bindparam("wheel_id", type_=Integer)
     at = bindparam("at", type_=UTCDateTime())
     m = _measurements_of_wheel()
-    start = (
-        select(func.max(Reprofiling.done_at))
-        .where(Reprofiling.wheel_id == wheel_id, Reprofiling.done_at <= at)
-        .scalar_subquery()
-    )
-    end = (
-        select(func.min(Reprofiling.done_at))
-        .where(Reprofiling.wheel_id == wheel_id, Reprofiling.done_at > at)
-        .scalar_subquery()
-    )
+    start, end = _interval_bounds(wheel_id, at)
     prev = (
         select(literal(0).label("side"), m)
         .where(m.c.at < at, (start.is_(None)) | (m.c.at >= start))
