@@ -312,6 +312,7 @@ def skill_records(
     *order_error*: the refits with the per-order model error (``calibration.fit_wheel``)."""
     from wheelpoly_core.errors import WheelpolyError
     from wheelpoly_core.prognosis import calibration as cb
+    from wheelpoly_core.prognosis import prefix_fits
 
     d = np.asarray(mileage_km, dtype=float)
     a = np.asarray(amplitude_um, dtype=float)
@@ -329,7 +330,7 @@ def skill_records(
     owns = None
     if not order_error:  # the refits of the origins together (the same fits)
         try:
-            owns = cb.fit_prefixes(d, a, g, [t for t in ts if t >= cb.MIN_PROFILES])
+            owns = prefix_fits.fit_prefixes(d, a, g, [t for t in ts if t >= cb.MIN_PROFILES])
         except (WheelpolyError, ValueError, FloatingPointError):
             owns = None
     own_of = dict(zip([t for t in ts if t >= cb.MIN_PROFILES], owns or [], strict=False))

@@ -15,6 +15,7 @@ import pytest
 
 from wheelpoly_core.prognosis import calibration as cb
 from wheelpoly_core.prognosis import model_choice as mc
+from wheelpoly_core.prognosis import prefix_fits as pf
 from wheelpoly_core.prognosis import shapes as shp
 from wheelpoly_core.prognosis import synthetic as syn
 
@@ -218,7 +219,7 @@ def test_prefix_fits_equal_fit_wheel_prefix_by_prefix(histories):
         ):
             ts = list(range(2, d.size + 1))
             cb._FIT_CACHE.clear()
-            got = cb.fit_prefixes(d, a, g, ts)
+            got = pf.fit_prefixes(d, a, g, ts)
             want = [_fit_or_none(d[:t], a[:t], g) for t in ts]
             assert got == want
             n_fits += sum(f is not None for f in got)
@@ -232,7 +233,7 @@ def test_prefix_fits_share_fit_wheels_cache(histories):
     g = np.linspace(0.02, 0.2, 21)
     cb._FIT_CACHE.clear()
     first = cb.fit_wheel(d[:4], a[:4], g)
-    got = cb.fit_prefixes(d, a, g, [3, 4, 5])
+    got = pf.fit_prefixes(d, a, g, [3, 4, 5])
     assert got[1] is first  # served from the cache
     assert cb.fit_wheel(d[:5], a[:5], g) is got[2]  # and kept for fit_wheel
     assert got[0] == _fit_or_none(d[:3], a[:3], g)
