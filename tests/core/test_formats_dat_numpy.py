@@ -1,10 +1,11 @@
 """The device block's numpy reader (``_dat_rows_numpy``) gives pandas' arrays bit for bit.
 
-The reference is the pandas reader it stands in front of (``_read_numeric`` with the checks
-of ``_fast_rows``) and ``float()`` of each cell: on random well-formed blocks (1-13 digits
-a cell, signs, commas, LF and CRLF rows with and without the trailing TAB), on signed zeros
-and on the real device records in ``shared/reference``. Every block it does not read exactly
-(anything but ``[-]D+[,D+]`` cells) is left to pandas (None), so every error message stays.
+The reference is the pandas reader it stands in front of (``_pandas_rows``: ``_read_numeric``
+with the checks of ``_fast_rows``, the reader before) and ``float()`` of each cell: on random
+well-formed blocks (1-13 digits a cell, signs, commas, LF and CRLF rows with and without the
+trailing TAB), on signed zeros and on the real device records in ``shared/reference``. Every
+block it does not read exactly (anything but ``[-]D+[,D+]`` cells) is left to pandas (None),
+so every error message stays.
 """
 
 from __future__ import annotations
@@ -15,17 +16,6 @@ import numpy as np
 import pytest
 
 from wheelpoly_core.formats import profile_io as pio
-
-
-def _pandas_rows(body: str):
-    """The reader before: pandas' C reader, then the checks of ``_fast_rows``."""
-    cols = pio._read_numeric(body, sep="\t", names=["p", "v", "x"], decimal=",")
-    if cols is None:
-        return None
-    p, v, x = cols
-    if np.isnan(p).any() or np.isnan(v).any() or not np.isnan(x).all():
-        return None
-    return p, v
 
 
 def _same(a: np.ndarray, b: np.ndarray) -> bool:
@@ -49,7 +39,7 @@ def test_random_blocks_read_as_pandas_and_float_read_them(seed):
     ]
     body = ("\r\n" if seed % 2 else "\n").join(rows).rstrip("\r\n\t ")
     got = pio._dat_rows_numpy(body)
-    ref = _pandas_rows(body)
+    ref = pio._pandas_rows(body)
     assert got is not None and ref is not None
     assert _same(got[0], ref[0]) and _same(got[1], ref[1])
     cells = [float(c.replace(",", ".")) for r in rows for c in r.rstrip("\t").split("\t")]
@@ -59,7 +49,7 @@ def test_random_blocks_read_as_pandas_and_float_read_them(seed):
 
 def test_signed_zeros_and_leading_zeros():
     body = "-0\t-0,0\r\n0\t00,050\t\r\n007\t-12,5"
-    got, ref = pio._dat_rows_numpy(body), _pandas_rows(body)
+    got, ref = pio._dat_rows_numpy(body), pio._pandas_rows(body)
     assert _same(got[0], ref[0]) and _same(got[1], ref[1])
     assert np.signbit(got[0]).tolist() == [True, False, False]
     assert np.signbit(got[1]).tolist() == [True, False, True]
@@ -105,6 +95,6 @@ def test_real_records_read_as_before(shared_reference):
     for f in files:
         text = pio._decode(f.read_bytes())
         body = text[text.index("[mm]") :].split("\n", 1)[1].rstrip("\r\n\t ")
-        got, ref = pio._dat_rows_numpy(body), _pandas_rows(body)
+        got, ref = pio._dat_rows_numpy(body), pio._pandas_rows(body)
         assert got is not None and ref is not None, f.name
         assert _same(got[0], ref[0]) and _same(got[1], ref[1]), f.name

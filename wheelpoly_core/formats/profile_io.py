@@ -269,6 +269,12 @@ def _fast_rows(body: str):
     fast = _dat_rows_numpy(body) if len(body) <= _NUMPY_BLOCK_CHARS else None
     if fast is not None:
         return fast
+    return _pandas_rows(body)
+
+
+def _pandas_rows(body: str):
+    """:func:`_fast_rows` by pandas' C reader: (positions, values), or None unless every row
+    has two numbers and nothing in a third column."""
     cols = _read_numeric(body, sep="\t", names=["p", "v", "x"], decimal=",")
     if cols is None:
         return None
