@@ -69,6 +69,13 @@ def _startup(app: FastAPI) -> None:
         previous.stop()
     app.state.shape_chooser = ShapeChooser(app.state.sessionmaker, settings)
     app.state.shape_chooser.start()  # the fleet's shape choice, re-made in the background
+    from app.services.forecast_warmup import warm_up
+
+    previous = getattr(app.state, "rate_warmer", None)
+    if previous is not None:
+        previous.stop()
+    # the growth table now, the fleet's radii in the background: no cold first uploads
+    app.state.rate_warmer = warm_up(app.state.sessionmaker, settings)
     if settings.forecast_on_upload == "deferred" and settings.forecast_refresh_drain:
         # refreshes queued before a stop
         from app.services.forecasts import drain_later
@@ -117,6 +124,8 @@ async def lifespan(app: FastAPI):
             app.state.sample_collector.stop()
         if getattr(app.state, "shape_chooser", None) is not None:
             app.state.shape_chooser.stop()
+        if getattr(app.state, "rate_warmer", None) is not None:
+            app.state.rate_warmer.stop()
         app.state.engine.dispose()
 
 

@@ -194,6 +194,13 @@ class Settings(BaseSettings):
         "seconds between two looks at the queue's oldest request [s] (the back-pressure "
         "starts at most this much later than forecast_refresh_max_lag_s).",
     )
+    forecast_warm_up: bool = Field(
+        True,
+        description="With forecast_on_upload on, build the forecast's growth table at "
+        "start-up (about 1.4 s, before requests are taken) and warm the growth rates of the "
+        "fleet's recent radii on a background thread, so the first uploads after a start do "
+        "not pay for them (docs/decisions/fleet.md, 'Cold workers').",
+    )
     forecast_speed_kmh: float = Field(
         300.0, ge=1, le=500, description="Operating speed of the upload-time forecast [km/h]."
     )
