@@ -81,6 +81,10 @@ def _startup(app: FastAPI) -> None:
         from app.services.forecasts import drain_later
 
         drain_later(app.state.engine, settings)
+    import gc
+
+    gc.collect()
+    gc.freeze()
 
 
 def display_url(url: str) -> str:
