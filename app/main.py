@@ -42,7 +42,7 @@ OPTIONAL_ROUTERS = ("app.api.routes.figures", "app.web.routes")
 
 
 def _startup(app: FastAPI) -> None:
-    from app.core.preload import preload
+    from app.core.preload import freeze_heap, preload
     from app.jobs.runner import make_runner
 
     settings: Settings = app.state.settings
@@ -81,10 +81,8 @@ def _startup(app: FastAPI) -> None:
         from app.services.forecasts import drain_later
 
         drain_later(app.state.engine, settings)
-    import gc
-
-    gc.collect()
-    gc.freeze()
+    if settings.gc_freeze:
+        freeze_heap()  # after everything the start-up keeps: no full collection walks it again
 
 
 def display_url(url: str) -> str:

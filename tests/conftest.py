@@ -9,6 +9,11 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 
+# A test process starts hundreds of apps: freezing the heap at each start-up would keep every
+# earlier test's app (its reference cycles) for good. tests/app/test_gc_freeze.py checks the
+# service's own default in a process of its own.
+os.environ.setdefault("WHEELPOLY_GC_FREEZE", "false")
+
 
 def shared_dir() -> Path:
     """The project's shared design/reference folder (``../shared`` beside the repository)."""

@@ -201,6 +201,13 @@ class Settings(BaseSettings):
         "fleet's recent radii on a background thread, so the first uploads after a start do "
         "not pay for them (docs/decisions/fleet.md, 'Cold workers').",
     )
+    gc_freeze: bool = Field(
+        True,
+        description="At the end of the start-up, move every object the process holds into "
+        "the garbage collector's permanent generation (gc.freeze): full collections then "
+        "skip the ~400 000 objects of the imports and caches (each took 200-300 ms of a "
+        "worker's GIL). The test suite turns it off (its processes start many apps).",
+    )
     forecast_speed_kmh: float = Field(
         300.0, ge=1, le=500, description="Operating speed of the upload-time forecast [km/h]."
     )

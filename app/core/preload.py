@@ -156,3 +156,22 @@ def preload(extra: tuple[str, ...] = EXTRA) -> list[str]:
         log.warning("kernel warm-up failed: %s: %s", type(exc).__name__, exc)
     log.debug("preloaded %d modules in %.2f s", len(done), time.perf_counter() - t0)
     return done
+
+
+def freeze_heap() -> int:
+    """Collect, then move every object the process holds into the garbage collector's
+    permanent generation (:func:`gc.freeze`); returns how many were frozen.
+
+    Called at the end of a process's start-up (the service's lifespan, ``wheelpoly
+    run-jobs``): the imports, the preloaded modules and the warmed caches are ≈ 400 000
+    objects that every full (generation 2) collection walked, 200–300 ms of a worker's GIL in
+    the middle of an upload campaign (docs/decisions/fleet.md, "Full collections"). Frozen
+    objects are still freed when their reference count drops to zero; only cycles among them
+    are not collected (the start-up's objects live as long as the process anyway).
+    """
+    import gc
+
+    gc.collect()
+    gc.freeze()
+    return gc.get_freeze_count()
+

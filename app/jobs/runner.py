@@ -445,10 +445,13 @@ def run_jobs_until(session_factory: sessionmaker, settings, stop: threading.Even
 
     if not settings.run_jobs:
         settings = settings.model_copy(update={"run_jobs": True})
+    from app.core.preload import freeze_heap
     from app.services.forecast_warmup import warm_up
 
     runner = make_runner(session_factory, settings)
     warmer = warm_up(session_factory, settings)  # its drain refreshes as uploads do
+    if settings.gc_freeze:
+        freeze_heap()
     drainer = threading.Thread(
         target=drain_until, args=(session_factory.kw["bind"], settings, stop),
         name="wheelpoly-refresh", daemon=True,
