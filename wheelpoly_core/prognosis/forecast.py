@@ -91,6 +91,7 @@ from wheelpoly_core.prognosis.recommendation import (
 from wheelpoly_core.prognosis.result import Forecast
 from wheelpoly_core.prognosis.trajectory import (
     MAX_LEVEL_DB,
+    SCENARIOS,
     LevelModel,
     StartProfile,
     Trajectory,
@@ -252,7 +253,12 @@ def forecast_profile(
         if not basis:
             basis.append(oor_basis(start))
         if which not in oor_funs:
-            oor_funs[which] = oor_function(start, lm_grid, which, grid, basis[0])
+            f = oor_function(start, lm_grid, which, grid, basis[0])
+
+            def on_grid(d, f=f, which=which):  # oor_function's values; the grid's kept
+                return lm_grid.grid_oor(basis[0], which) if d is grid else f(d)
+
+            oor_funs[which] = on_grid
         return oor_funs[which]
 
     start_day = _as_date(start_date)
@@ -442,12 +448,23 @@ def forecast_profile(
 
 class _GridOffsets:
     """A level model whose offsets at the forecast's grid (the array itself) are computed
-    once per scenario and shared by every caller (the crossing searches of each limit, the
-    OOR and the trajectory read them; none writes into them); other distances as asked."""
+    once, every scenario together, and shared by every caller (the crossing searches of each
+    limit, the OOR and the trajectory read them; none writes into them); other distances as
+    asked. :meth:`grid_oor`: the predicted OOR at the grid, every scenario in one call."""
 
     def __init__(self, lm, grid: np.ndarray):
         self.lm, self.grid, self.level0 = lm, grid, lm.level0
         self._kept: dict[str, np.ndarray] = {}
+        self._oor: dict[str, np.ndarray] = {}
+
+    def grid_oor(self, ob, which: str) -> np.ndarray:
+        """``oor_of_offsets(ob, level0, offsets(grid, which))``, the rows of the three
+        scenarios asked together on the first call (row by row the same values)."""
+        if not self._oor:
+            rows = np.concatenate([self.offsets(self.grid, w) for w in SCENARIOS])
+            vals = oor_of_offsets(ob, self.level0, rows)
+            self._oor.update(zip(SCENARIOS, np.split(vals, len(SCENARIOS)), strict=True))
+        return self._oor[which]
 
     def offsets_all(self, d_km, whiches) -> dict[str, np.ndarray]:
         """The level model's offsets of several scenarios at distances off the grid."""
@@ -459,11 +476,11 @@ class _GridOffsets:
     def offsets(self, d_km, which: str) -> np.ndarray:
         if d_km is not self.grid:
             return self.lm.offsets(d_km, which)
-        hit = self._kept.get(which)
-        if hit is None:
-            hit = self._kept[which] = self.lm.offsets(self.grid, which)
-            hit.flags.writeable = False  # shared: a caller writing into it would fail loudly
-        return hit
+        if not self._kept:  # every scenario at once (the mixture and central curve once)
+            self._kept = self.offsets_all(self.grid, SCENARIOS)
+            for v in self._kept.values():
+                v.flags.writeable = False  # shared: a caller writing into it fails loudly
+        return self._kept[which]
 
 
 def _mixture(lm: LevelModel, band_idx: np.ndarray, plan, risk: float):

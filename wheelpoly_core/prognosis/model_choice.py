@@ -269,7 +269,10 @@ class ShapeDeltas(dict):
         parts = [out[lo:hi]] if hi - lo == len(fitted) else [out[i : i + 1] for i in fitted]
         cols = None
         if self.rest.size:  # (u/10³)·(m g_j) of those orders: the physics' own products
-            cols = np.multiply.outer(u / 1e3, self.rate[self.rest])
+            rr = self.__dict__.get("_rest_rate")  # (those rates once per shape plan)
+            if rr is None:
+                rr = self._rest_rate = self.rate[self.rest]
+            cols = np.multiply.outer(u / 1e3, rr)
         for part in parts:  # (physics first in SHAPES: one part, the fitted shapes)
             _clip_delta(part)
             if cols is not None:
@@ -386,20 +389,25 @@ def _origin_errors(d, lv, bmax, origins, rates, rests, fits) -> np.ndarray:
         where = [i for i, f in enumerate(fits) if s in f]
         if not where:
             continue
-        rows = np.flatnonzero(np.isin(at, where)) if len(where) < len(fits) else slice(None)
+        if len(where) < len(fits):  # the rows of the origins with the shape
+            has = np.zeros(len(fits), dtype=bool)
+            has[where] = True
+            rows = np.flatnonzero(has[at])
+        else:
+            rows = slice(None)
         law = fits[where[0]][s][0]
         per_origin = [fits[i][s][1] for i in where]  # each origin's parameters
-        params = [_per_row(ps, at[rows], where) for ps in zip(*per_origin, strict=True)]
+        pos = np.searchsorted(where, at[rows])  # each row's origin among *where*, once
+        params = [_per_row(ps, pos) for ps in zip(*per_origin, strict=True)]
         v = _clip_delta(law(uu[rows], *params))
         v = np.where(rest[rows], phys[rows], v)
         out[rows, c] = bmax[later[rows]] - (lv0[rows] + v).max(axis=1)
     return out
 
 
-def _per_row(values, at, where) -> np.ndarray:
-    """The parameter of each row's origin: *values* one per origin of *where* (arrays (J,)
-    → (P, J), floats → (P, 1))."""
-    pos = np.searchsorted(where, at)
+def _per_row(values, pos) -> np.ndarray:
+    """The parameter of each row's origin: *values* one per origin of the shape's, *pos*
+    each row's position among them (arrays (J,) → (P, J), floats → (P, 1))."""
     if np.ndim(values[0]) == 0:
         return np.asarray(values, dtype=float)[pos][:, None]
     return np.asarray(values)[pos]

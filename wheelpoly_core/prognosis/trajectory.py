@@ -171,10 +171,14 @@ class LevelModel:
         d = np.asarray(d_km, dtype=float)[:, None] / 1e3
         mid = self.rate * d
         out = {}
+        n2 = self.__dict__.get("_noise2")  # noise², once per model (not a field)
+        if n2 is None and whiches != ("mid",):
+            n2 = self.noise**2
+            object.__setattr__(self, "_noise2", n2)
         if "high" in whiches:
-            out["high"] = mid + np.sqrt((self.up * d) ** 2 + self.noise**2)
+            out["high"] = mid + np.sqrt((self.up * d) ** 2 + n2)
         if "low" in whiches:
-            out["low"] = mid - np.sqrt((self.down * d) ** 2 + self.noise**2)
+            out["low"] = mid - np.sqrt((self.down * d) ** 2 + n2)
         if "mid" in whiches:
             out["mid"] = mid
         return out
@@ -197,6 +201,8 @@ class MixtureLevelModel:
     #: or the (S, P, J) array of them stacked in the order of ``components``
     batch: Callable[[np.ndarray], Any] | None = field(default=None, repr=False, compare=False)
     _memo: dict = field(default_factory=dict, repr=False, compare=False)
+    #: :meth:`_fixed`'s (not an argument: a ``dataclasses.replace`` starts with its own)
+    _const: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     @property
     def level0(self) -> np.ndarray:
@@ -213,7 +219,7 @@ class MixtureLevelModel:
             if isinstance(vals, np.ndarray):  # stacked (S, P, J): the sums below in one
                 # reduction each, over the components in order from 0.0 (initial): the
                 # same additions of the same products as the sums of the list
-                w = np.array([w for w, _ in self.components])[:, None, None]
+                w = self._fixed()["w"]
                 mix = np.add.reduce(w * vals, axis=0, initial=0.0)
                 if self.conformal is None:
                     spread2 = np.add.reduce(w * (vals - mix) ** 2, axis=0, initial=0.0)
@@ -230,6 +236,22 @@ class MixtureLevelModel:
             hit = self._memo[key] = (mix, spread2)
         return hit
 
+    def _fixed(self) -> dict:
+        """What every call uses, made on the first: the components' weights (S, 1, 1), the
+        band as a slice when its orders are contiguous (the same elements as the index
+        array), the base's ends and noise² on the band."""
+        f = self._const
+        if not f:
+            b = np.asarray(self.band_idx)
+            if b.ndim == 1 and b.size and np.array_equal(b, np.arange(b[0], b[0] + b.size)):
+                f["band"] = slice(int(b[0]), int(b[0]) + b.size)
+            else:
+                f["band"] = self.band_idx
+            f["w"] = np.array([w for w, _ in self.components])[:, None, None]
+            f["high"], f["low"] = self.base.up[self.band_idx], self.base.down[self.band_idx]
+            f["noise2"] = self.base.noise[self.band_idx] ** 2
+        return f
+
     def offsets(self, d_km: np.ndarray, which: str) -> np.ndarray:
         """Level change [dB] of every order at distances d (P,) → (P, J) of one scenario."""
         return self.offsets_all(d_km, (which,))[which]
@@ -241,7 +263,8 @@ class MixtureLevelModel:
         d = np.asarray(d_km, dtype=float)
         outs = self.base.offsets_all(d, whiches)  # high and low made before mid is written
         mix, spread2 = self._mix(d)
-        b = self.band_idx
+        f = self._fixed()
+        b = f["band"]
         conf_hw = None
         for which, out in outs.items():
             if which == "mid":
@@ -252,9 +275,8 @@ class MixtureLevelModel:
                     conf_hw = self.conformal.half_width(d)[:, None]
                 hw = conf_hw
             else:
-                ends = self.base.up if which == "high" else self.base.down
-                mult = np.multiply.outer(d / 1e3, ends[b]) ** 2 * self.physics_weight
-                hw = np.sqrt(mult + spread2 + self.base.noise[b] ** 2)
+                mult = np.multiply.outer(d / 1e3, f[which]) ** 2 * self.physics_weight
+                hw = np.sqrt(mult + spread2 + f["noise2"])
             out[:, b] = mix + hw if which == "high" else mix - hw
         return outs
 
@@ -409,9 +431,13 @@ def oor_of_offsets(ob: OorBasis, level0: np.ndarray, offsets: np.ndarray) -> np.
     # docs/decisions/fleet.md "The tasks' CPU, cut a third time")
     from wheelpoly_core.prognosis._oor_kernel import peak_to_peak
 
-    # levels capped at MAX_LEVEL_DB (no overflow for absurd extrapolations)
-    off = np.minimum(offsets, MAX_LEVEL_DB - level0)
-    fac = np.ascontiguousarray(10.0 ** (off / 20.0) - 1.0, dtype=float)  # (P, J)
+    # levels capped at MAX_LEVEL_DB (no overflow for absurd extrapolations); 10^(off/20) − 1
+    # in place on the fresh array (the same operations as 10.0 ** (off / 20.0) - 1.0)
+    fac = np.minimum(offsets, MAX_LEVEL_DB - level0, dtype=float)
+    np.divide(fac, 20.0, out=fac)
+    np.power(10.0, fac, out=fac)
+    np.subtract(fac, 1.0, out=fac)
+    fac = np.ascontiguousarray(fac)  # (P, J)
     if fac.shape[0] == 0:
         return np.empty(0)
     args = ob.kernel_args()

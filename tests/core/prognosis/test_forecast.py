@@ -365,34 +365,39 @@ def test_a_finely_sampled_profile_is_evaluated_on_a_subset_with_the_same_crossin
 
 def test_the_oor_grid_values_are_computed_once_per_scenario_and_unchanged(monkeypatch):
     """The predicted profiles' OOR on the trajectory grid serves the crossing search and the
-    trajectory (issue 17: it was computed twice per scenario): three grid products, not six,
-    and the same forecast, bit for bit, as with nothing kept (each call of an OOR function
-    computed anew, the formulation before), with and without an uncertainty band."""
+    trajectory (issue 17: it was computed twice per scenario): the three scenarios' grid rows
+    in one call (fc18; three grid products before, six before that), and the same forecast,
+    bit for bit, as with nothing kept (each grid OOR of a scenario computed anew at every
+    ask, the formulation before), with and without an uncertainty band."""
     import wheelpoly_core.prognosis.forecast as fmod
 
     n_points = 41
-    grid_products = []
+    grid_rows = []
     real_of_offsets = trajectory.oor_of_offsets
 
     def counting(ob, level0, offsets):
-        grid_products.append(offsets.shape[0] == n_points)
+        if offsets.shape[0] % n_points == 0:
+            grid_rows.append(offsets.shape[0])
         return real_of_offsets(ob, level0, offsets)
 
     monkeypatch.setattr(trajectory, "oor_of_offsets", counting)
-    real_oor = fmod.oor_function
+    monkeypatch.setattr(fmod, "oor_of_offsets", counting)
+
+    def anew(self, ob, which):  # nothing kept
+        return fmod.oor_of_offsets(ob, self.level0, self.offsets(self.grid, which))
+
     cals = (calibration(), calibration(low=1.2, high=1.9, noise_um=0.3, noise_db=0.4))
     for cal in cals:
         kw = dict(calibration=cal, speed_kmh=300.0, n_points=n_points, horizon_km=300_000.0)
-        grid_products.clear()
+        grid_rows.clear()
         new = fc.forecast_profile(start(), growth(), **kw)
-        assert sum(grid_products) == 3
+        assert grid_rows == [3 * n_points]
         assert new.threshold("en15313_oor").distance_km is not None
-        monkeypatch.setattr(fmod, "oor_function", lambda s, lm, w, grid, basis: real_oor(
-            s, lm, w, None, basis))  # fmt: skip
-        grid_products.clear()
-        old = fc.forecast_profile(start(), growth(), **kw)
-        monkeypatch.setattr(fmod, "oor_function", real_oor)
-        assert sum(grid_products) == 6
+        with monkeypatch.context() as m:
+            m.setattr(fmod._GridOffsets, "grid_oor", anew)
+            grid_rows.clear()
+            old = fc.forecast_profile(start(), growth(), **kw)
+        assert grid_rows == [n_points] * 6
         assert new.to_dict() == old.to_dict()
         for name in ("oor_mm", "oor_low_mm", "oor_high_mm"):
             a, b = getattr(new.trajectory, name), getattr(old.trajectory, name)

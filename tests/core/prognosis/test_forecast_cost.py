@@ -119,13 +119,17 @@ def _old_fit_order_shapes(distance_km, level_db, shapes=shp.FITTED_SHAPES):
 
 
 class _OldGridOffsets:
-    """No offsets kept: every caller computes them anew (the formulation before)."""
+    """No offsets kept: every caller computes them anew (the formulation before), the
+    grid's OOR too."""
 
     def __init__(self, lm, grid):
-        self.lm, self.level0 = lm, lm.level0
+        self.lm, self.grid, self.level0 = lm, grid, lm.level0
 
     def offsets(self, d_km, which):
         return self.lm.offsets(d_km, which)
+
+    def grid_oor(self, ob, which):
+        return fmod.oor_of_offsets(ob, self.level0, self.offsets(self.grid, which))
 
 
 def _old_oor_basis(start):
