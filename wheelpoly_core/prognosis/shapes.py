@@ -237,14 +237,43 @@ def fit_prefix_shapes(distance_km, level_db, lengths, shapes=FITTED_SHAPES) -> l
     num = (w * dx * (v - ym[:, None, :])).sum(axis=1)
     slope = np.where(sxx > 0, num / np.where(sxx > 0, sxx, 1), 0.0)
     icpt = ym - slope * xm
+    recent = _recent_slopes(x, y, lengths) if "recent" in shapes else [None] * len(lengths)
     out = []
     for i, t in enumerate(lengths):
         xt = x[:t]
         flat = bool(xt.max() - xt.min() == 0)
         lines = {s: (icpt[i, m * j : (m + 1) * j], slope[i, m * j : (m + 1) * j])
                  for m, s in enumerate(("rate", "rm_law", "linear_um"))}  # fmt: skip
+        lines["recent"] = recent[i]
         out.append(_fit_shapes(xt, y[:t], shapes, lines, flat))
     return out
+
+
+def _recent_slopes(x: np.ndarray, y: np.ndarray, lengths) -> list:
+    """``_line(x[w], y[w])[1]`` of each prefix's last two groups w (:func:`_last_two_groups`;
+    None where it has one group), every prefix in one (T, K, J) pass: each sum's terms of
+    the rows outside a prefix's window are −0.0, the identity of IEEE addition (v + −0.0 =
+    v for every v, +0.0 included), added in the rows' order: the same sums (_line's weights
+    are ones: w·v is v)."""
+    wins = [_last_two_groups(x[:t]) for t in lengths]
+    if all(w is None for w in wins):
+        return [None] * len(lengths)
+    k = x.size
+    first = np.array([k if w is None else int(w[0]) for w in wins])
+    last = np.array([0 if w is None else int(w[-1]) + 1 for w in wins])
+    rows = np.arange(k)[None, :]
+    win = ((rows >= first[:, None]) & (rows < last[:, None]))[:, :, None]  # (T, K, 1)
+    yy = np.broadcast_to(y, (len(lengths), *y.shape))
+    xx = np.broadcast_to(x[None, :, None], yy.shape)
+    with np.errstate(invalid="ignore", divide="ignore"):  # (the prefixes of one group)
+        sw = np.where(win, 1.0, -0.0).sum(axis=1)
+        xm = np.where(win, xx, -0.0).sum(axis=1) / sw
+        ym = np.where(win, yy, -0.0).sum(axis=1) / sw
+        dx = x[None, :, None] - xm[:, None, :]
+        sxx = np.where(win, dx**2, -0.0).sum(axis=1)
+        num = np.where(win, dx * (yy - ym[:, None, :]), -0.0).sum(axis=1)
+        slope = np.where(sxx > 0, num / np.where(sxx > 0, sxx, 1), 0.0)
+    return [None if w is None else slope[i] for i, w in enumerate(wins)]
 
 
 def _fit_shapes(x, y, shapes, lines, flat: bool):
@@ -277,10 +306,15 @@ def _fit_shapes(x, y, shapes, lines, flat: bool):
             now = np.maximum(a0 + v * xk, _MIN_AMPLITUDE_UM)
             out.add(name, _law_linear_um, a0, v, now, xk)
         elif name == "recent":
-            last2 = _last_two_groups(x)
-            if last2 is None:
-                continue
-            r_last = _line(x[last2], y[last2])[1]
+            if "recent" in lines:  # (fit_prefix_shapes': every prefix's together)
+                r_last = lines["recent"]
+                if r_last is None:
+                    continue
+            else:
+                last2 = _last_two_groups(x)
+                if last2 is None:
+                    continue
+                r_last = _line(x[last2], y[last2])[1]
             out.add(name, _law_rate, r_last)
     return out
 

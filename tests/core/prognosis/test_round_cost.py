@@ -221,3 +221,41 @@ def test_mixture_offsets_equal_the_formulation_before(histories, conformal, band
         for w in got:  # the orders outside the band: the base's, bit for bit
             out = np.setdiff1d(np.arange(40), b)
             assert got[w][:, out].tobytes() == ref[w][:, out].tobytes(), w
+
+
+def _levels_cases():
+    """Levels (K, J) whose window sums meet zeros: constant orders (every deviation 0),
+    levels of exactly 0.0 and −0.0, negative levels, repeat visits (windows of 3 and 4 rows),
+    one group only at the early prefixes."""
+    rng = np.random.default_rng(18)
+    d = np.array([0.0, 20.0, 9e3, 21e3, 30e3, 30_050.0, 30_080.0, 44e3, 51e3, 51_010.0])
+    y = rng.normal(5.0, 8.0, (d.size, 6))
+    y[:, 0] = 7.25  # constant
+    y[:, 1] = 0.0
+    y[::2, 2] = -0.0
+    y[:, 3] = -np.linspace(1.0, 9.0, d.size)
+    yield d, y
+    yield d[:6], y[:6, :2]  # two orders
+    yield d + 1e5, np.round(y, 1)
+
+
+@pytest.mark.filterwarnings("ignore:invalid value:RuntimeWarning")  # (rm_law of a 0 dB order)
+def test_recent_lines_of_the_prefixes_together_equal_them_one_by_one():
+    """fit_prefix_shapes' ``recent`` slopes of every prefix's last two groups in one
+    (T, K, J) pass (the rows outside a window summed as −0.0) against fit_order_shapes of
+    each prefix (_line of the window's rows): equal, float for float and in the sign of
+    zeros, with every other shape's parameters."""
+    from wheelpoly_core.prognosis import shapes as shp
+
+    n = 0
+    for d, y in _levels_cases():
+        ts = list(range(2, d.size + 1))
+        for t, got in zip(ts, shp.fit_prefix_shapes(d, y, ts), strict=True):
+            want = shp.fit_order_shapes(d[:t], y[:t])
+            assert got.keys() == want.keys(), t
+            for s in want:
+                for a, b in zip(got.params[s][1], want.params[s][1], strict=True):
+                    a, b = np.asarray(a), np.asarray(b)
+                    assert a.tobytes() == b.tobytes(), (s, t)
+            n += "recent" in want
+    assert n >= 12
