@@ -50,7 +50,7 @@ def run_migrations_online() -> None:
         with context.begin_transaction():
             context.run_migrations()
         return
-    engine = make_engine(_url())
+    engine = make_engine(_url(), keep_prepared=False)  # DDL: psycopg forgets statements
     try:
         with engine.connect() as conn:
             context.configure(connection=conn, **_options(conn.dialect.name))

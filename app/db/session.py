@@ -33,8 +33,51 @@ def core_execute(session: Session, stmt, params: dict):
     return session.connection().execute(stmt, params)
 
 
-def make_engine(url: str, **kwargs) -> Engine:
-    """Create an engine for *url* with wheelpoly's per-dialect settings."""
+class KeepPreparedConnection:
+    """Factory of psycopg connections that keep their prepared statements across a ROLLBACK.
+
+    psycopg prepares a statement on the server after ``prepare_threshold`` (5) executions on
+    a connection, so the server parses and plans it once — and forgets every one of them,
+    counts included, at each ``rollback()`` (a transaction may have dropped what they name).
+    Every read-only session ends with a rollback, and an upload starts with one (its
+    duplicate check), so no statement of the service ever reached five executions: each
+    execution was parsed and planned again, ≈ 5.5 ms of PostgreSQL's CPU per upload with its
+    forecast refresh (the re-profiling neighbours alone 1.7 ms; docs/decisions/fleet.md,
+    "Prepared statements"). The service's transactions run no DDL (migrations run in an
+    engine of their own, ``make_engine(..., keep_prepared=False)``), and PostgreSQL's
+    prepared statements outlive the transaction they were made in, rolled back or not, so
+    connections of this class hand the rollback an empty statement cache and keep theirs.
+    Tested in ``tests/app/test_prepared_statements.py`` (also that psycopg still has the
+    private attribute this relies on)."""
+
+    _class = None
+
+    @classmethod
+    def connection_class(cls):
+        if cls._class is None:
+            import psycopg
+            from psycopg._preparing import PrepareManager
+
+            class Connection(psycopg.Connection):
+                def rollback(self) -> None:
+                    kept = self._prepared
+                    fresh = PrepareManager()
+                    fresh.prepare_threshold = kept.prepare_threshold
+                    fresh.prepared_max = kept.prepared_max
+                    self._prepared = fresh  # what rollback() clears: nothing to deallocate
+                    try:
+                        super().rollback()
+                    finally:
+                        self._prepared = kept
+
+            cls._class = Connection
+        return cls._class
+
+
+def make_engine(url: str, *, keep_prepared: bool = True, **kwargs) -> Engine:
+    """Create an engine for *url* with wheelpoly's per-dialect settings. On PostgreSQL
+    with psycopg, *keep_prepared* (default) makes its connections of
+    :class:`KeepPreparedConnection` (migrations, which run DDL, pass False)."""
     u = make_url(url)
     # documents encoded once (app.db.json_codec.Encoded) are written as they are
     kwargs.setdefault("json_serializer", json_codec.dumps)
@@ -52,7 +95,15 @@ def make_engine(url: str, **kwargs) -> Engine:
     kwargs.setdefault("pool_pre_ping", True)
     kwargs.setdefault("pool_size", 20)
     kwargs.setdefault("max_overflow", 20)
-    return create_engine(url, **kwargs)
+    engine = create_engine(url, **kwargs)
+    if keep_prepared and engine.dialect.driver == "psycopg":
+        cls = KeepPreparedConnection.connection_class()
+
+        @event.listens_for(engine, "do_connect")
+        def _connect(dialect, conn_rec, cargs, cparams):
+            return cls.connect(*cargs, **cparams)
+
+    return engine
 
 
 def _sqlite_events(engine: Engine) -> None:
