@@ -192,3 +192,58 @@ def test_0009_backfills_the_order_amplitudes_parsing_gives(empty_url, tmp_path):
         assert stored() == first
     finally:
         engine.dispose()
+
+
+def test_0010_compresses_new_documents_with_lz4_on_postgresql(empty_url):
+    """0010: the large JSON documents are compressed with lz4 where PostgreSQL has it (each
+    value records its method: pg_column_compression); pglz again after the downgrade; a
+    no-op on SQLite."""
+    from alembic import command
+
+    from app.db.migrate import alembic_config
+
+    upgrade(empty_url)
+    engine = make_engine(empty_url)
+    try:
+        if engine.dialect.name != "postgresql":
+            assert current_revision(engine) == head_revision()  # nothing else to see
+            return
+        with engine.connect() as conn:
+            has_lz4 = "lz4" in conn.execute(text(
+                "SELECT enumvals FROM pg_settings WHERE name = 'default_toast_compression'"
+            )).scalar()  # fmt: skip
+            if not has_lz4:
+                pytest.skip("this PostgreSQL has no lz4")
+            methods = dict(conn.execute(text(
+                "SELECT attrelid::regclass::text || '.' || attname, attcompression FROM "
+                "pg_attribute WHERE attname IN ('result', 'analysis') AND attrelid IN "
+                "('wheel_forecast'::regclass, 'profile'::regclass, "
+                "'axlebox_recording'::regclass)"
+            )).all())  # fmt: skip
+            assert methods == {"wheel_forecast.result": "l", "profile.analysis": "l",
+                               "axlebox_recording.analysis": "l"}  # fmt: skip
+            # a value above the TOAST threshold, written now, is stored with lz4 and reads back
+            doc = '{"a": [' + ", ".join(f"{i * 0.37:.6f}" for i in range(3000)) + "]}"
+            wid = conn.execute(text(
+                "INSERT INTO wheel (key, trainset, car, axle, side, created_at) VALUES "
+                "('T/1/1/L', 'T', 1, 1, 'L', now()) RETURNING id"
+            )).scalar()  # fmt: skip
+            conn.execute(text(
+                "INSERT INTO wheel_forecast (wheel_id, trainset, mode, result, updated_at) "
+                "VALUES (:w, 'T', 'screening', CAST(:d AS json), now())"
+            ), {"w": wid, "d": doc})  # fmt: skip
+            got = conn.execute(text(
+                "SELECT pg_column_compression(result), result::text FROM wheel_forecast"
+            ))  # fmt: skip
+            method, back = got.one()
+            assert method == "lz4" and back == doc
+            conn.rollback()
+        command.downgrade(alembic_config(empty_url), "0009_order_amplitudes")
+        with engine.connect() as conn:
+            again = conn.execute(text(
+                "SELECT attcompression FROM pg_attribute WHERE attname = 'result' AND "
+                "attrelid = 'wheel_forecast'::regclass"
+            )).scalar()  # fmt: skip
+            assert again == "p"
+    finally:
+        engine.dispose()
