@@ -686,9 +686,11 @@ def encoded(base: str, key: str, fields: dict, data: bytes) -> tuple[dict[str, s
     return {k: v for k, v in req.headers.items() if k.lower() in keep}, body
 
 
-async def uploads(base, key, items, name, client: str = "raw") -> sl.Result:
-    """*items* posted by 8 closed-loop clients: ``raw``, each its own keep-alive
-    :class:`service_load.Connection` with the request encoded beforehand (the load
+async def uploads(base, key, items, name, client: str = "raw",
+                  rate: float | None = None) -> sl.Result:  # fmt: skip
+    """*items* posted by 8 clients, closed loop (or open loop at *rate* uploads/s: upload i
+    due at i/rate, its latency counted from then, queueing included): ``raw``, each its own
+    keep-alive :class:`service_load.Connection` with the request encoded beforehand (the load
     generator's CPU per upload ≈ 0.1 ms: it shares the cores with the server), or
     ``httpx``, one shared httpx client (its pool of 8 connections; ≈ several ms of client
     CPU per upload, as the figures before 2026-12-21 night were measured)."""
@@ -709,7 +711,8 @@ async def uploads(base, key, items, name, client: str = "raw") -> sl.Result:
             headers, body = bodies[i]
             return await conn.post("/api/v1/profiles", headers, body)
 
-    return await sl.run_load(name, base, req, clients=8, total=len(items), max_seconds=600)
+    return await sl.run_load(name, base, req, clients=8, total=len(items), max_seconds=600,
+                             rate=rate)  # fmt: skip
 
 
 def memory(pid: int, phase: str) -> None:
@@ -835,8 +838,10 @@ def one_fleet(n: int, args) -> dict:
                 watch = QueueWatch(url) if mode in ("deferred", APART) else None
                 d0 = cpu_s(drainer.pid) if drainer else 0.0
                 c0, p0, t0 = cpu_s_all(), postgres_cpu_s(), time.perf_counter()
-                up = asyncio.run(uploads(base, keys["uploader"], part, f"uploads, refresh {mode}",
-                                         args.upload_client))  # fmt: skip
+                rated = f" at {args.upload_rate:g}/s" if args.upload_rate else ""
+                up = asyncio.run(uploads(base, keys["uploader"], part,
+                                         f"uploads, refresh {mode}{rated}", args.upload_client,
+                                         args.upload_rate))  # fmt: skip
                 c1, p1 = cpu_s_all(), postgres_cpu_s()
                 d1 = cpu_s(drainer.pid) if drainer else 0.0
                 apart = (f" (of which the drain process {(d1 - d0) * 1e3 / max(up.n, 1):.1f}, "
@@ -965,6 +970,12 @@ def main(argv=None) -> int:
                     help="the 8 upload clients: raw keep-alive connections with requests "
                     "encoded beforehand (default), or one shared httpx client (as before "
                     "2026-12-21 night; its CPU shares the cores with the server)")  # fmt: skip
+    ap.add_argument("--upload-rate", type=float, default=None,
+                    help="offer the timed uploads at this rate [uploads/s] (open loop: each "
+                    "upload due at i/rate, its latency counted from then, queueing included; "
+                    "the p99 a depot sees at that rate) instead of as fast as the 8 "
+                    "clients can (closed loop: the largest rate; its p99 is the saturated "
+                    "one)")  # fmt: skip
     ap.add_argument("--upload-step", type=int, default=0,
                     help="first mileage step of the uploads (125 000 + 15 000·k km): new "
                     "profiles for a fleet kept by --keep and measured before")  # fmt: skip
