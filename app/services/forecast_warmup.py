@@ -117,9 +117,13 @@ def warm_up(factory: sessionmaker[Session], s: Settings) -> RateWarmer | None:
     (returned, started; None when warming is off)."""
     if not enabled(s):
         return None
-    build_table(s)
-    with factory() as session:
-        keys = recent_radius_keys(session)
+    try:  # a warm-up that fails leaves the work to the first uploads, as before it existed
+        build_table(s)
+        with factory() as session:
+            keys = recent_radius_keys(session)
+    except Exception as exc:
+        log.warning("forecast warm-up skipped: %s: %s", type(exc).__name__, exc)
+        return None
     warmer = RateWarmer(s, keys)
     warmer.start()
     return warmer

@@ -75,3 +75,16 @@ def test_the_service_start_up_warms_only_when_asked(settings, on):
                 assert forecasts._source.cache_info().currsize >= 1
     finally:
         application.state.engine.dispose()
+
+
+def test_a_failing_warm_up_does_not_stop_the_start_up(app, settings, monkeypatch, caplog):
+    """The warm-up only saves the first uploads work: when its query fails (e.g. the database
+    refuses it), the process starts and the uploads compute what they need, as before."""
+
+    def refuse(*a, **k):
+        raise RuntimeError("database refused the radius query")
+
+    monkeypatch.setattr(fw, "recent_radius_keys", refuse)
+    with caplog.at_level("WARNING", logger="wheelpoly"):
+        assert fw.warm_up(app.state.sessionmaker, settings) is None
+    assert "forecast warm-up skipped: RuntimeError: database refused" in caplog.text
