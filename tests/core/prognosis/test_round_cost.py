@@ -15,6 +15,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from tests.core.prognosis.test_forecast_cost import _raw
 from wheelpoly_core import prognosis as fc
 from wheelpoly_core.prognosis import forecast as fmod
 from wheelpoly_core.prognosis import model_choice as mc
@@ -131,15 +132,6 @@ def _before(m):
 @pytest.fixture(scope="module")
 def histories():
     return [syn.history_of(w) for w in syn.synthetic_wheels(2, seed=2031)]
-
-
-def _raw(f):
-    t = f.trajectory
-    return {
-        "doc": f.to_dict(),
-        "thresholds": [dataclasses.asdict(th) for th in f.thresholds],
-        "trajectory": {k.name: getattr(t, k.name) for k in dataclasses.fields(t)},
-    }
 
 
 def _same(a, b, path=""):
