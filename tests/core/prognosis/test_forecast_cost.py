@@ -15,6 +15,7 @@ from collections.abc import Sequence
 import numpy as np
 import pytest
 
+from tests.core.prognosis import references as ref
 from wheelpoly_core import prognosis as fc
 from wheelpoly_core.prognosis import calibration as cb
 from wheelpoly_core.prognosis import forecast as fmod
@@ -243,48 +244,10 @@ def _old_fit_wheel(
     )
 
 
-def _old_skill_records(
-    mileage_km,
-    amplitude_um: np.ndarray,
-    growth_db_per_1000km,
-    *,
-    prior=None,
-    max_origins: int = mc.MAX_ORIGINS,
-    order_error: bool = False,
-):
-    """model_choice.skill_records before the cuts (each shape's error row on its own)."""
-    from wheelpoly_core.errors import WheelpolyError
-    from wheelpoly_core.prognosis import calibration as cb
-
-    d = np.asarray(mileage_km, dtype=float)
-    a = np.asarray(amplitude_um, dtype=float)
-    g = np.asarray(growth_db_per_1000km, dtype=float)
-    k = d.size
-    if k < 3:
-        return mc.SkillRecords.empty()
-    lv = mc._levels(a)
-    bmax = lv.max(axis=1)
-    hs, es = [], []
-    for t in range(max(2, k - int(max_origins)), k):
-        own = None
-        if t >= cb.MIN_PROFILES:
-            try:
-                own = cb.fit_wheel(d[:t], a[:t], g, order_error=order_error)
-            except (WheelpolyError, ValueError, FloatingPointError):
-                own = None
-        deltas = mc.shape_deltas(d[:t], a[:t], cb.calibrate(own, prior).order_rates(g)[0])
-        u = d[t:] - d[t - 1]
-        row = np.full((u.size, len(mc.SHAPES)), np.nan)
-        cols = [i for i, s in enumerate(mc.SHAPES) if s in deltas and t >= mc.min_points(s)]
-        for i, v in zip(cols, deltas.at(u, [mc.SHAPES[i] for i in cols]), strict=True):
-            row[:, i] = bmax[t:] - (lv[t - 1] + v).max(axis=1)
-        hs.append(u)
-        es.append(row)
-    # at the precision they are stored with (0.1 km, 10⁻⁴ dB): records computed now and
-    # records read back from a stored forecast give the same weights and band
-    h = np.round(np.concatenate(hs)[-mc.MAX_RECORDS :], 1)
-    e = np.round(np.vstack(es)[-mc.MAX_RECORDS :], 4)
-    return mc.SkillRecords(h, e)
+def _old_skill_records(*args, **kw):
+    """model_choice.skill_records before the cuts (each shape's values on its own; the
+    shape deltas those of ``mc.shape_deltas`` as :func:`_old` patches it)."""
+    return ref.records_per_origin(*args, values="at", **kw)
 
 
 def _old_choose_weights(
@@ -348,8 +311,7 @@ def _old(monkeypatch, *, basis: bool = False):
 
 @pytest.fixture(scope="module")
 def histories():
-    # two wheels of every family (seeded), their profiles analysed as uploads are
-    return [syn.history_of(w) for w in syn.synthetic_wheels(2, seed=2031)]
+    return ref.synthetic_histories()
 
 
 def _fleet(histories, **kw):

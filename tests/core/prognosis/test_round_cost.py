@@ -15,11 +15,11 @@ import dataclasses
 import numpy as np
 import pytest
 
+from tests.core.prognosis import references as ref
 from tests.core.prognosis.test_forecast_cost import _raw
 from wheelpoly_core import prognosis as fc
 from wheelpoly_core.prognosis import forecast as fmod
 from wheelpoly_core.prognosis import model_choice as mc
-from wheelpoly_core.prognosis import synthetic as syn
 from wheelpoly_core.prognosis import trajectory as tr
 from wheelpoly_core.prognosis.limits import AxleboxModel, Limits
 
@@ -131,7 +131,7 @@ def _before(m):
 
 @pytest.fixture(scope="module")
 def histories():
-    return [syn.history_of(w) for w in syn.synthetic_wheels(2, seed=2031)]
+    return ref.synthetic_histories()
 
 
 def _same(a, b, path=""):

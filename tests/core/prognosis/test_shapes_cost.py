@@ -16,10 +16,10 @@ from typing import Any
 import numpy as np
 import pytest
 
+from tests.core.prognosis import references as ref
 from wheelpoly_core.prognosis import calibration as cb
 from wheelpoly_core.prognosis import model_choice as mc
 from wheelpoly_core.prognosis import shapes as shp
-from wheelpoly_core.prognosis import synthetic as syn
 
 
 def _before_fit_order_shapes(distance_km, level_db, shapes=shp.FITTED_SHAPES):
@@ -143,53 +143,18 @@ def _before_shape_deltas(distance_km, amplitude_um, physics_rate, shapes=mc.SHAP
     return out
 
 
-def _before_skill_records(
-    mileage_km, amplitude_um, growth_db_per_1000km, *, prior=None,
-    max_origins: int = mc.MAX_ORIGINS, order_error: bool = False,
-):  # fmt: skip
+def _before_skill_records(*args, **kw):
     """model_choice.skill_records before (the shapes' values stacked from ``at``)."""
-    from wheelpoly_core.errors import WheelpolyError
-
-    d = np.asarray(mileage_km, dtype=float)
-    a = np.asarray(amplitude_um, dtype=float)
-    g = np.asarray(growth_db_per_1000km, dtype=float)
-    k = d.size
-    if k < 3:
-        return mc.SkillRecords.empty()
-    lv = mc._levels(a)
-    bmax = lv.max(axis=1)
-    hs, es = [], []
-    for t in range(max(2, k - int(max_origins)), k):
-        own = None
-        if t >= cb.MIN_PROFILES:
-            try:
-                own = cb.fit_wheel(d[:t], a[:t], g, order_error=order_error)
-            except (WheelpolyError, ValueError, FloatingPointError):
-                own = None
-        deltas = _before_shape_deltas(d[:t], a[:t], cb.calibrate(own, prior).order_rates(g)[0])
-        u = d[t:] - d[t - 1]
-        row = np.full((u.size, len(mc.SHAPES)), np.nan)
-        cols = [i for i, s in enumerate(mc.SHAPES) if s in deltas and t >= mc.min_points(s)]
-        if cols:
-            v = np.stack(deltas.at(u, [mc.SHAPES[i] for i in cols]))  # (S, P, J)
-            row[:, cols] = (bmax[t:] - (lv[t - 1] + v).max(axis=2)).T
-        hs.append(u)
-        es.append(row)
-    h = np.round(np.concatenate(hs)[-mc.MAX_RECORDS :], 1)
-    e = np.round(np.vstack(es)[-mc.MAX_RECORDS :], 4)
-    return mc.SkillRecords(h, e)
+    return ref.records_per_origin(*args, deltas_of=_before_shape_deltas, values="at", **kw)
 
 
 @pytest.fixture(scope="module")
 def histories():
-    # two wheels of every family (seeded), their profiles analysed as uploads are
-    return [syn.history_of(w) for w in syn.synthetic_wheels(2, seed=2031)]
+    return ref.synthetic_histories()
 
 
 def _band(histories):
-    from wheelpoly_core.prognosis.history import band_amplitudes
-
-    return [(np.asarray(h.mileage_km, float), band_amplitudes(h, (10, 30))) for h in histories]
+    return ref.band_cases(histories)
 
 
 #: Distances beyond the last profile [km]: 0, the crossing searches' range, and far enough
